@@ -1,0 +1,386 @@
+//! Table 2's norms, the settling time, Lemma 1 checks and the estimator's
+//! error, computed on the fly with constant memory.
+//!
+//! Norms over the sample grid (`‖v‖₂ = sqrt(Σ v_k²)`) grow like `1/sqrt(Ts)`
+//! (ERRATA 7), so each comes with its grid and with the grid-independent RMS
+//! `sqrt(Σ v_k² / N)`.
+
+use serde::Serialize;
+
+use nbeam_shared::config::{ControllerKind, EstimatorKind, Scenario};
+use nbeam_shared::record::StepRecord;
+use nbeam_shared::{Lemma1, TrajectoryDigest};
+
+/// Edges of the time windows over which the `K1` estimate's error is reported.
+const K1_WINDOW_EDGES: [f64; 6] = [0.0, 0.1, 1.0, 2.0, 5.0, 10.0];
+
+/// What the accumulator needs to know about the run.
+#[derive(Clone, Debug)]
+pub struct MetricsSpec {
+    pub ts: f64,
+    pub settling_band: f64,
+    pub sliding_band: f64,
+    /// `e_x` is reported only where the states are estimated.
+    pub estimated_states: bool,
+    pub lemma_s2: Option<Lemma1>,
+    pub lemma_observer: Option<Lemma1>,
+    /// The true `K1`, where known, for the estimator's parameter error.
+    pub k1_true: Option<f64>,
+}
+
+impl MetricsSpec {
+    pub fn for_scenario(scenario: &Scenario, k1_true: Option<f64>) -> MetricsSpec {
+        let c = &scenario.controller;
+        let tsmc = c.kind != ControllerKind::Smc;
+        let estimated = scenario.estimator.kind == EstimatorKind::Ekf;
+        MetricsSpec {
+            ts: scenario.timing.ts,
+            settling_band: scenario.metrics.settling_band,
+            sliding_band: scenario.metrics.sliding_band,
+            estimated_states: estimated,
+            lemma_s2: c.surface.as_ref().filter(|_| tsmc).map(Lemma1::for_surface),
+            lemma_observer: c
+                .observer
+                .as_ref()
+                .filter(|_| tsmc)
+                .map(Lemma1::for_observer),
+            k1_true: k1_true.filter(|_| estimated),
+        }
+    }
+}
+
+/// `‖·‖₂`, `‖·‖∞` and RMS of one signal.
+#[derive(Clone, Copy, Debug, Default)]
+struct Norms {
+    sum_sq: f64,
+    max_abs: f64,
+    n: u64,
+}
+
+impl Norms {
+    #[inline]
+    fn push(&mut self, v: f64) {
+        self.sum_sq += v * v;
+        self.max_abs = self.max_abs.max(v.abs());
+        self.n += 1;
+    }
+    fn l2(&self) -> f64 {
+        self.sum_sq.sqrt()
+    }
+    fn rms(&self) -> f64 {
+        if self.n == 0 {
+            0.0
+        } else {
+            (self.sum_sq / self.n as f64).sqrt()
+        }
+    }
+}
+
+/// Tracks when a signal last left a band, to find the time after which it
+/// stays inside.
+#[derive(Clone, Copy, Debug, Default)]
+struct Entry {
+    band: f64,
+    last_outside: Option<usize>,
+    samples: usize,
+}
+
+impl Entry {
+    fn new(band: f64) -> Entry {
+        Entry {
+            band,
+            last_outside: None,
+            samples: 0,
+        }
+    }
+
+    #[inline]
+    fn push(&mut self, v: f64) {
+        // NaN counts as outside.
+        if v.is_nan() || v.abs() > self.band {
+            self.last_outside = Some(self.samples);
+        }
+        self.samples += 1;
+    }
+
+    /// Index of the first sample from which the signal stays in the band, or
+    /// `None` when it is outside at the last sample.
+    fn stays_from(&self) -> Option<usize> {
+        match self.last_outside {
+            None => Some(0),
+            Some(i) if i + 1 < self.samples => Some(i + 1),
+            Some(_) => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+pub struct Lemma1Check {
+    /// Initial value of the sliding variable.
+    pub initial: f64,
+    /// The bound (3) from `V(0) = initial²/2`.
+    pub bound: f64,
+    /// First time after which the variable stays within `sliding_band`.
+    pub reached_at: Option<f64>,
+    pub respected: bool,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct K1Window {
+    pub from: f64,
+    pub to: f64,
+    pub mean_abs_error: f64,
+    pub max_abs_error: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Lemma1Report {
+    pub s2: Option<Lemma1Check>,
+    pub observer_s: Option<Lemma1Check>,
+}
+
+/// The run's metrics, as printed and as written to JSON.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Metrics {
+    pub ts: f64,
+    pub samples: u64,
+    pub u_l2: f64,
+    pub u_inf: f64,
+    pub u_rms: f64,
+    pub uc_l2: f64,
+    pub uc_inf: f64,
+    pub uc_rms: f64,
+    pub ey_l2: f64,
+    pub ey_inf: f64,
+    pub ey_rms: f64,
+    pub ex_l2: Option<f64>,
+    pub ex_inf: Option<f64>,
+    pub ex_rms: Option<f64>,
+    pub settling_time: Option<f64>,
+    pub settling_band: f64,
+    pub settling_definition: String,
+    /// The Lemma 1 bound for `s2` (seconds), where the law has one.
+    pub prescribed_time_bound: Option<f64>,
+    pub lemma1: Lemma1Report,
+    /// First time `K̂1` is within 5 % of the true `K1`.
+    pub k1_within_5pct_at: Option<f64>,
+    pub k1_error_windows: Vec<K1Window>,
+}
+
+/// Metrics and the trajectory digest, fed one record per control period.
+#[derive(Clone, Debug)]
+pub struct MetricsAccumulator {
+    spec: MetricsSpec,
+    u: Norms,
+    uc: Norms,
+    ey: Norms,
+    ex: Norms,
+    settle: Entry,
+    s2: Entry,
+    obs: Entry,
+    s2_initial: f64,
+    s_initial: f64,
+    k1_entry: Option<f64>,
+    k1_windows: [(f64, f64, u64); K1_WINDOW_EDGES.len() - 1],
+    last_t: f64,
+    digest: TrajectoryDigest,
+}
+
+impl MetricsAccumulator {
+    pub fn new(spec: MetricsSpec) -> MetricsAccumulator {
+        MetricsAccumulator {
+            u: Norms::default(),
+            uc: Norms::default(),
+            ey: Norms::default(),
+            ex: Norms::default(),
+            settle: Entry::new(spec.settling_band),
+            s2: Entry::new(spec.sliding_band),
+            obs: Entry::new(spec.sliding_band),
+            s2_initial: 0.0,
+            s_initial: 0.0,
+            k1_entry: None,
+            k1_windows: [(0.0, 0.0, 0); K1_WINDOW_EDGES.len() - 1],
+            last_t: 0.0,
+            digest: TrajectoryDigest::default(),
+            spec,
+        }
+    }
+
+    /// The deflection the metrics judge: the true `x1` where the run has
+    /// truth, otherwise the measured output.
+    #[inline]
+    fn deflection(r: &StepRecord) -> f64 {
+        if r.x[0].is_nan() {
+            r.y
+        } else {
+            r.x[0]
+        }
+    }
+
+    #[inline]
+    pub fn push(&mut self, r: &StepRecord) {
+        if self.u.n == 0 {
+            self.s2_initial = r.s2;
+            self.s_initial = r.s;
+        }
+        self.digest.push(r);
+        self.u.push(r.u);
+        self.uc.push(r.u_c);
+        let e_y = Self::deflection(r);
+        self.ey.push(e_y);
+        self.settle.push(e_y);
+        if self.spec.estimated_states && !r.x[0].is_nan() {
+            self.ex.push(r.x[0] - r.x_hat[0]);
+        }
+        self.s2.push(r.s2);
+        self.obs.push(r.s);
+        if let Some(k1) = self.spec.k1_true {
+            let err = (r.k1_hat - k1).abs();
+            if self.k1_entry.is_none() && err <= 0.05 * k1.abs() {
+                self.k1_entry = Some(r.t);
+            }
+            for (i, w) in self.k1_windows.iter_mut().enumerate() {
+                if r.t >= K1_WINDOW_EDGES[i] && r.t < K1_WINDOW_EDGES[i + 1] {
+                    w.0 += err;
+                    w.1 = w.1.max(err);
+                    w.2 += 1;
+                }
+            }
+        }
+        self.last_t = r.t;
+    }
+
+    pub fn digest(&self) -> TrajectoryDigest {
+        self.digest
+    }
+
+    pub fn samples(&self) -> u64 {
+        self.u.n
+    }
+
+    fn time_of(&self, index: Option<usize>) -> Option<f64> {
+        index.map(|i| i as f64 * self.spec.ts)
+    }
+
+    fn lemma_check(
+        &self,
+        lemma: Option<Lemma1>,
+        initial: f64,
+        entry: &Entry,
+    ) -> Option<Lemma1Check> {
+        lemma.map(|l| {
+            let bound = l.bound(0.0, 0.5 * initial * initial);
+            let reached_at = self.time_of(entry.stays_from());
+            Lemma1Check {
+                initial,
+                bound,
+                reached_at,
+                respected: reached_at.is_some_and(|t| t <= bound + self.spec.ts),
+            }
+        })
+    }
+
+    pub fn finish(&self) -> Metrics {
+        let ex = self.spec.estimated_states && self.ex.n > 0;
+        let s2 = self.lemma_check(self.spec.lemma_s2, self.s2_initial, &self.s2);
+        let observer_s = self.lemma_check(self.spec.lemma_observer, self.s_initial, &self.obs);
+        let k1_error_windows = self
+            .k1_windows
+            .iter()
+            .enumerate()
+            .filter(|(_, w)| w.2 > 0)
+            .map(|(i, w)| K1Window {
+                from: K1_WINDOW_EDGES[i],
+                to: K1_WINDOW_EDGES[i + 1].min(self.last_t + self.spec.ts),
+                mean_abs_error: w.0 / w.2 as f64,
+                max_abs_error: w.1,
+            })
+            .collect();
+        Metrics {
+            ts: self.spec.ts,
+            samples: self.u.n,
+            u_l2: self.u.l2(),
+            u_inf: self.u.max_abs,
+            u_rms: self.u.rms(),
+            uc_l2: self.uc.l2(),
+            uc_inf: self.uc.max_abs,
+            uc_rms: self.uc.rms(),
+            ey_l2: self.ey.l2(),
+            ey_inf: self.ey.max_abs,
+            ey_rms: self.ey.rms(),
+            ex_l2: ex.then(|| self.ex.l2()),
+            ex_inf: ex.then_some(self.ex.max_abs),
+            ex_rms: ex.then(|| self.ex.rms()),
+            settling_time: self.time_of(self.settle.stays_from()),
+            settling_band: self.spec.settling_band,
+            settling_definition: settling_definition(self.spec.settling_band),
+            prescribed_time_bound: s2.map(|c| c.bound),
+            lemma1: Lemma1Report { s2, observer_s },
+            k1_within_5pct_at: self.k1_entry,
+            k1_error_windows,
+        }
+    }
+}
+
+/// The words printed beside every `t_s` (ERRATA 8).
+pub fn settling_definition(band: f64) -> String {
+    format!("first sample time t_k after which |x1| <= {band} at every later sample (x1 true where the run has truth, else the measured y)")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec() -> MetricsSpec {
+        MetricsSpec {
+            ts: 0.5,
+            settling_band: 0.1,
+            sliding_band: 0.1,
+            estimated_states: false,
+            lemma_s2: None,
+            lemma_observer: None,
+            k1_true: None,
+        }
+    }
+
+    fn record(x1: f64, u: f64) -> StepRecord {
+        StepRecord {
+            x: [x1, 0.0],
+            y: x1,
+            u,
+            u_c: 2.0 * u,
+            ..StepRecord::default()
+        }
+    }
+
+    #[test]
+    fn norms_over_the_grid() {
+        let mut acc = MetricsAccumulator::new(spec());
+        for (x1, u) in [(3.0, 1.0), (-4.0, -2.0), (0.0, 2.0)] {
+            acc.push(&record(x1, u));
+        }
+        let m = acc.finish();
+        assert_eq!(m.ey_l2, 5.0);
+        assert_eq!(m.ey_inf, 4.0);
+        assert_eq!(m.u_l2, 3.0);
+        assert_eq!(m.uc_inf, 4.0);
+        assert!((m.u_rms - 3.0 / 3f64.sqrt()).abs() < 1e-12);
+        assert_eq!(m.ex_l2, None);
+    }
+
+    #[test]
+    fn settling_is_the_last_entry_into_the_band() {
+        let mut acc = MetricsAccumulator::new(spec());
+        for x1 in [1.0, 0.05, 0.5, 0.05, 0.01, 0.0] {
+            acc.push(&record(x1, 0.0));
+        }
+        // Outside at index 2, inside from index 3 on: t = 3 * 0.5.
+        assert_eq!(acc.finish().settling_time, Some(1.5));
+
+        let mut never = MetricsAccumulator::new(spec());
+        for x1 in [1.0, 0.05, 0.5] {
+            never.push(&record(x1, 0.0));
+        }
+        assert_eq!(never.finish().settling_time, None);
+    }
+}

@@ -1,0 +1,645 @@
+//! The scenario file: one TOML document describing the plant, the estimator,
+//! the controller, timing and metrics. Parsing is strict (unknown keys are
+//! errors) and [`Scenario::validate`] reports every broken rule at once, each
+//! naming its key path.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::Coefficients;
+
+/// A scenario as written in a TOML file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short identifier, used in run directory names and summaries.
+    pub name: String,
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub description: String,
+    pub timing: Timing,
+    #[serde(default)]
+    pub model: ModelConfig,
+    pub plant: PlantConfig,
+    pub estimator: EstimatorConfig,
+    pub controller: ControllerConfig,
+    #[serde(default)]
+    pub metrics: MetricsConfig,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Timing {
+    /// Control period `Ts` in (dimensionless) seconds.
+    pub ts: f64,
+    /// Simulated time to run.
+    pub duration: f64,
+}
+
+impl Timing {
+    /// Number of control periods in `duration` (rounded to the nearest period).
+    pub fn steps(&self) -> u64 {
+        (self.duration / self.ts).round() as u64
+    }
+}
+
+/// Either the paper's stated coefficients (the default) or the beam parameters
+/// from which (44)-(46) compute them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k1: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub g: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beam: Option<BeamParameters>,
+}
+
+/// Dimensionless parameters of the nonlocal strain gradient beam (37)-(38).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamParameters {
+    /// Nonlocal parameter `α = ea / L`.
+    pub alpha: f64,
+    /// Strain gradient parameter `β = l_m / L`.
+    pub beta: f64,
+    /// Load scale `λ = 12 L^3 / (E A h^2 r)`.
+    pub lambda: f64,
+}
+
+impl ModelConfig {
+    /// The coefficients given directly, with the paper's value for any left out.
+    /// `None` when the model is given as beam parameters.
+    pub fn stated_coefficients(&self) -> Option<Coefficients> {
+        if self.beam.is_some() {
+            return None;
+        }
+        let p = Coefficients::PAPER;
+        Some(Coefficients {
+            k1: self.k1.unwrap_or(p.k1),
+            k2: self.k2.unwrap_or(p.k2),
+            g: self.g.unwrap_or(p.g),
+        })
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Initial state `[x1, x2]`.
+    pub x0: [f64; 2],
+    /// RK4 substeps per control period; the command is held over all of them.
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    /// The disturbance `d(t)` as a sum of terms.
+    #[serde(default)]
+    pub disturbance: Vec<DisturbanceTerm>,
+    /// Non-symmetric input saturation (18); absent means no limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub saturation: Option<Saturation>,
+    #[serde(default)]
+    pub noise: NoiseConfig,
+}
+
+fn default_substeps() -> u32 {
+    10
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DisturbanceShape {
+    /// `a sin(ω t)`
+    Sin,
+    /// `a sin(ω sqrt(t + 1))`
+    SinSqrt,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisturbanceTerm {
+    pub shape: DisturbanceShape,
+    pub amplitude: f64,
+    pub omega: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Saturation {
+    pub u_min: f64,
+    pub u_max: f64,
+}
+
+/// Simulated noise (our reading of (54)-(55), see README): per sample,
+/// `y = x1 + v` with `v ~ N(0, measurement_std²)`, and after each period the
+/// state receives `w_i ~ N(0, process_std[i]²)` on `x1` and on `x2`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseConfig {
+    #[serde(default)]
+    pub measurement_std: f64,
+    #[serde(default)]
+    pub process_std: [f64; 2],
+    #[serde(default)]
+    pub seed: u64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// The states are measured; `K1` is taken as known.
+    Measured,
+    /// Extended Kalman filter on `[x1, x2, K1]` from the noisy output.
+    Ekf,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorConfig {
+    pub kind: EstimatorKind,
+    /// `measured` only: the stiffness the controller assumes (default: the model's K1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k1: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ekf: Option<EkfConfig>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EkfConfig {
+    /// Initial estimate `[x1, x2, K1]`.
+    pub x0: [f64; 3],
+    /// Diagonal of the initial covariance `P0`.
+    pub p0: [f64; 3],
+    /// Diagonal of the process covariance `Q`.
+    pub q: [f64; 3],
+    /// Measurement variance `R`.
+    pub r: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Observer (6)-(8) with the nonsingular TSMC (15).
+    Tsmc,
+    /// Compound-disturbance observer (21)-(23) with the saturated law (19) + (24).
+    TsmcSaturated,
+    /// Conventional SMC (57)-(60).
+    Smc,
+}
+
+impl ControllerKind {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ControllerKind::Tsmc => "tsmc",
+            ControllerKind::TsmcSaturated => "tsmc_saturated",
+            ControllerKind::Smc => "smc",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerConfig {
+    pub kind: ControllerKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer: Option<ObserverGains>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub surface: Option<SurfaceGains>,
+    /// `tsmc_saturated` only: `τ` of (19).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smc: Option<SmcGains>,
+    /// Floor on `|x1|` in the singular term `β1 d/dt sig(x1)^(p1/q1)` (ERRATA 5);
+    /// 0 disables it.
+    #[serde(default = "default_singularity_floor")]
+    pub singularity_floor: f64,
+}
+
+fn default_singularity_floor() -> f64 {
+    1e-6
+}
+
+/// Disturbance observer gains of (6)-(8) / (21)-(23).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserverGains {
+    pub k: f64,
+    pub beta0: f64,
+    pub epsilon: f64,
+    pub p0: u32,
+    pub q0: u32,
+    /// Initial value of the observer's internal state `z` (the paper leaves it open).
+    #[serde(default)]
+    pub z0: f64,
+}
+
+/// Sliding surface and reaching law gains of (13), (15).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfaceGains {
+    pub alpha1: f64,
+    pub beta1: f64,
+    pub delta: f64,
+    pub mu: f64,
+    pub p1: u32,
+    pub q1: u32,
+    pub p2: u32,
+    pub q2: u32,
+}
+
+/// Conventional SMC gains of (57)-(60).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmcGains {
+    /// `Υ` of the surface `s = ė + Υ e`.
+    pub upsilon: f64,
+    /// Switching gain `K` (≥ η > 0).
+    pub k: f64,
+    /// Lower bound `K1min` of the uncertain stiffness.
+    pub k1_min: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MetricsConfig {
+    /// `t_s` is the first sample time after which `|x1|` stays within this band.
+    #[serde(default = "default_settling_band")]
+    pub settling_band: f64,
+    /// Band within which a sliding variable (`s`, `s2`) counts as having reached zero.
+    #[serde(default = "default_sliding_band")]
+    pub sliding_band: f64,
+}
+
+fn default_settling_band() -> f64 {
+    1e-3
+}
+
+fn default_sliding_band() -> f64 {
+    1e-2
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        MetricsConfig {
+            settling_band: default_settling_band(),
+            sliding_band: default_sliding_band(),
+        }
+    }
+}
+
+/// One broken rule, naming the key it concerns.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    pub key: String,
+    pub rule: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.key, self.rule)
+    }
+}
+
+/// Why a scenario could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read scenario file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{origin}: {message}")]
+    Parse { origin: String, message: String },
+    #[error("{origin}: invalid scenario:\n{}", list(problems))]
+    Invalid {
+        origin: String,
+        problems: Vec<Problem>,
+    },
+}
+
+fn list(problems: &[Problem]) -> String {
+    problems
+        .iter()
+        .map(|p| format!("  - {p}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+impl Scenario {
+    /// Parse and validate a scenario. `origin` names the source in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ConfigError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let problems = scenario.validate();
+        if problems.is_empty() {
+            Ok(scenario)
+        } else {
+            Err(ConfigError::Invalid {
+                origin: origin.to_string(),
+                problems,
+            })
+        }
+    }
+
+    /// Read, parse and validate a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Scenario::from_toml_str(&text, &path.display().to_string())
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).expect("a validated scenario always serialises")
+    }
+
+    /// Every rule this scenario breaks, one entry per problem.
+    pub fn validate(&self) -> Vec<Problem> {
+        let mut v = Validator::default();
+        if self.name.trim().is_empty() {
+            v.problem("name", "must not be empty");
+        } else if !self
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '.')
+        {
+            v.problem(
+                "name",
+                "may hold only ASCII letters, digits, '_', '-' and '.'",
+            );
+        }
+        self.validate_timing(&mut v);
+        self.validate_model(&mut v);
+        self.validate_plant(&mut v);
+        self.validate_estimator(&mut v);
+        self.validate_controller(&mut v);
+        v.positive("metrics.settling_band", self.metrics.settling_band);
+        v.positive("metrics.sliding_band", self.metrics.sliding_band);
+        v.problems
+    }
+
+    fn validate_timing(&self, v: &mut Validator) {
+        let t = &self.timing;
+        let ts_ok = v.positive("timing.ts", t.ts);
+        let dur_ok = v.positive("timing.duration", t.duration);
+        if ts_ok && dur_ok {
+            if t.duration < t.ts {
+                v.problem("timing.duration", "must be at least one period timing.ts");
+            } else if t.duration / t.ts > 1e9 {
+                v.problem(
+                    "timing.duration",
+                    "timing.duration / timing.ts must not exceed 1e9 periods",
+                );
+            }
+        }
+    }
+
+    fn validate_model(&self, v: &mut Validator) {
+        let m = &self.model;
+        match &m.beam {
+            Some(b) => {
+                for (key, given) in [("k1", m.k1), ("k2", m.k2), ("g", m.g)] {
+                    if given.is_some() {
+                        v.problem(
+                            &format!("model.{key}"),
+                            "give either the coefficients k1, k2, g or [model.beam], not both",
+                        );
+                    }
+                }
+                v.non_negative("model.beam.alpha", b.alpha);
+                v.non_negative("model.beam.beta", b.beta);
+                v.nonzero("model.beam.lambda", b.lambda);
+            }
+            None => {
+                let c = m.stated_coefficients().unwrap_or(Coefficients::PAPER);
+                v.finite("model.k1", c.k1);
+                v.finite("model.k2", c.k2);
+                v.nonzero("model.g", c.g);
+            }
+        }
+    }
+
+    fn validate_plant(&self, v: &mut Validator) {
+        let p = &self.plant;
+        v.finite("plant.x0[0]", p.x0[0]);
+        v.finite("plant.x0[1]", p.x0[1]);
+        if p.substeps == 0 || p.substeps > 10_000 {
+            v.problem("plant.substeps", "must be between 1 and 10000");
+        }
+        for (i, term) in p.disturbance.iter().enumerate() {
+            v.finite(&format!("plant.disturbance[{i}].amplitude"), term.amplitude);
+            v.finite(&format!("plant.disturbance[{i}].omega"), term.omega);
+        }
+        if let Some(s) = &p.saturation {
+            let a = v.finite("plant.saturation.u_min", s.u_min);
+            let b = v.finite("plant.saturation.u_max", s.u_max);
+            if a && b && s.u_min >= s.u_max {
+                v.problem(
+                    "plant.saturation",
+                    "u_min must be less than u_max (rule (18))",
+                );
+            }
+        }
+        v.non_negative("plant.noise.measurement_std", p.noise.measurement_std);
+        v.non_negative("plant.noise.process_std[0]", p.noise.process_std[0]);
+        v.non_negative("plant.noise.process_std[1]", p.noise.process_std[1]);
+    }
+
+    fn validate_estimator(&self, v: &mut Validator) {
+        let e = &self.estimator;
+        match e.kind {
+            EstimatorKind::Measured => {
+                if e.ekf.is_some() {
+                    v.problem(
+                        "estimator.ekf",
+                        "is used only with estimator.kind = \"ekf\"; remove it or change the kind",
+                    );
+                }
+                if let Some(k1) = e.k1 {
+                    v.finite("estimator.k1", k1);
+                }
+            }
+            EstimatorKind::Ekf => {
+                if e.k1.is_some() {
+                    v.problem(
+                        "estimator.k1",
+                        "is used only with estimator.kind = \"measured\"; the EKF starts from estimator.ekf.x0",
+                    );
+                }
+                match &e.ekf {
+                    None => v.problem(
+                        "estimator.ekf",
+                        "is required when estimator.kind = \"ekf\" (x0, p0, q, r)",
+                    ),
+                    Some(k) => {
+                        for i in 0..3 {
+                            v.finite(&format!("estimator.ekf.x0[{i}]"), k.x0[i]);
+                            v.positive(&format!("estimator.ekf.p0[{i}]"), k.p0[i]);
+                            v.non_negative(&format!("estimator.ekf.q[{i}]"), k.q[i]);
+                        }
+                        v.positive("estimator.ekf.r", k.r);
+                    }
+                }
+            }
+        }
+    }
+
+    fn validate_controller(&self, v: &mut Validator) {
+        let c = &self.controller;
+        let kind = c.kind.as_str();
+        let needs_tsmc = matches!(c.kind, ControllerKind::Tsmc | ControllerKind::TsmcSaturated);
+        let require = |v: &mut Validator, present: bool, needed: bool, key: &str| {
+            if needed && !present {
+                v.problem(
+                    key,
+                    &format!("is required when controller.kind = \"{kind}\""),
+                );
+            } else if !needed && present {
+                v.problem(
+                    key,
+                    &format!("is not used when controller.kind = \"{kind}\"; remove it"),
+                );
+            }
+        };
+        require(v, c.observer.is_some(), needs_tsmc, "controller.observer");
+        require(v, c.surface.is_some(), needs_tsmc, "controller.surface");
+        require(
+            v,
+            c.tau.is_some(),
+            c.kind == ControllerKind::TsmcSaturated,
+            "controller.tau",
+        );
+        require(
+            v,
+            c.smc.is_some(),
+            c.kind == ControllerKind::Smc,
+            "controller.smc",
+        );
+        v.non_negative("controller.singularity_floor", c.singularity_floor);
+
+        if let Some(o) = &c.observer {
+            v.positive("controller.observer.k", o.k);
+            v.positive("controller.observer.beta0", o.beta0);
+            v.positive("controller.observer.epsilon", o.epsilon);
+            v.odd_fraction("controller.observer", "p0", "q0", o.p0, o.q0);
+            v.finite("controller.observer.z0", o.z0);
+        }
+        if let Some(s) = &c.surface {
+            v.positive("controller.surface.alpha1", s.alpha1);
+            v.positive("controller.surface.beta1", s.beta1);
+            v.positive("controller.surface.delta", s.delta);
+            v.positive("controller.surface.mu", s.mu);
+            if v.odd_fraction("controller.surface", "p1", "q1", s.p1, s.q1) && 2 * s.p1 <= s.q1 {
+                v.problem(
+                    "controller.surface.p1",
+                    &format!(
+                        "p1/q1 = {}/{} must exceed 1/2 (Lemma 2, condition (50)) or the law is singular at x1 = 0",
+                        s.p1, s.q1
+                    ),
+                );
+            }
+            v.odd_fraction("controller.surface", "p2", "q2", s.p2, s.q2);
+        }
+        if let Some(tau) = c.tau {
+            v.positive("controller.tau", tau);
+        }
+        if let Some(s) = &c.smc {
+            v.positive("controller.smc.upsilon", s.upsilon);
+            v.positive("controller.smc.k", s.k);
+            v.finite("controller.smc.k1_min", s.k1_min);
+        }
+    }
+}
+
+#[derive(Default)]
+struct Validator {
+    problems: Vec<Problem>,
+}
+
+impl Validator {
+    fn problem(&mut self, key: &str, rule: &str) {
+        self.problems.push(Problem {
+            key: key.to_string(),
+            rule: rule.to_string(),
+        });
+    }
+
+    fn finite(&mut self, key: &str, x: f64) -> bool {
+        if x.is_finite() {
+            true
+        } else {
+            self.problem(key, &format!("must be a finite number (got {x})"));
+            false
+        }
+    }
+
+    fn positive(&mut self, key: &str, x: f64) -> bool {
+        if !self.finite(key, x) {
+            return false;
+        }
+        if x > 0.0 {
+            true
+        } else {
+            self.problem(key, &format!("must be greater than 0 (got {x})"));
+            false
+        }
+    }
+
+    fn non_negative(&mut self, key: &str, x: f64) -> bool {
+        if !self.finite(key, x) {
+            return false;
+        }
+        if x >= 0.0 {
+            true
+        } else {
+            self.problem(key, &format!("must not be negative (got {x})"));
+            false
+        }
+    }
+
+    fn nonzero(&mut self, key: &str, x: f64) -> bool {
+        if !self.finite(key, x) {
+            return false;
+        }
+        if x != 0.0 {
+            true
+        } else {
+            self.problem(key, "must not be 0");
+            false
+        }
+    }
+
+    /// Odd positive integers `p < q` (section 3).
+    fn odd_fraction(&mut self, section: &str, pk: &str, qk: &str, p: u32, q: u32) -> bool {
+        let mut ok = true;
+        for (k, x) in [(pk, p), (qk, q)] {
+            if x == 0 || x % 2 == 0 {
+                self.problem(
+                    &format!("{section}.{k}"),
+                    &format!("must be an odd positive integer (got {x})"),
+                );
+                ok = false;
+            }
+        }
+        if ok && p >= q {
+            self.problem(
+                &format!("{section}.{pk}"),
+                &format!("{pk} must be less than {qk} (got {p}/{q})"),
+            );
+            ok = false;
+        }
+        ok
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,17 @@
+//! What every stage of the pipeline agrees on: the scenario configuration,
+//! the nominal model known to the estimator and the controller, the signed
+//! power used by every terminal sliding law, Lemma 1's bound, and the records
+//! that pass between stages.
+
+pub mod config;
+pub mod digest;
+pub mod lemma;
+pub mod math;
+pub mod model;
+pub mod record;
+
+pub use config::{ConfigError, Problem, Scenario};
+pub use digest::TrajectoryDigest;
+pub use lemma::Lemma1;
+pub use math::{sgn, sig};
+pub use model::{Coefficients, NominalModel};

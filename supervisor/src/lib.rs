@@ -1,0 +1,21 @@
+//! The supervisor's library: building a scenario's stages, the in-process
+//! closed loop that the tuner and the tests reuse, the embedded paper
+//! scenarios, and the run summary.
+
+pub mod inproc;
+pub mod scenarios;
+pub mod summary;
+
+use nbeam_shared::{Coefficients, Scenario};
+
+/// The coefficients the plant and the nominal model use: stated, or computed
+/// from beam parameters by (44)-(46).
+pub fn coefficients(scenario: &Scenario) -> Coefficients {
+    match &scenario.model.beam {
+        Some(beam) => nbeam_plant::galerkin::coefficients(beam),
+        None => scenario
+            .model
+            .stated_coefficients()
+            .unwrap_or(Coefficients::PAPER),
+    }
+}
