@@ -5,6 +5,7 @@
 //! command is never emitted.
 
 pub mod observer;
+pub mod process;
 pub mod smc;
 pub mod surface;
 pub mod tsmc;

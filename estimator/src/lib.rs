@@ -2,6 +2,7 @@
 
 pub mod ekf;
 pub mod measured;
+pub mod process;
 
 use nbeam_shared::config::{EstimatorKind, Scenario};
 use nbeam_shared::record::{EstimateOut, MeasurementIn};

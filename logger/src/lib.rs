@@ -5,5 +5,6 @@
 
 pub mod csv;
 pub mod metrics;
+pub mod process;
 
 pub use metrics::{Metrics, MetricsAccumulator, MetricsSpec};

@@ -6,6 +6,7 @@ pub mod disturbance;
 pub mod dynamics;
 pub mod galerkin;
 pub mod noise;
+pub mod process;
 pub mod saturation;
 pub mod simulated;
 

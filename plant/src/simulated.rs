@@ -60,7 +60,7 @@ impl SimulatedPlant {
             noise: Noise::new(&p.noise),
             ts: scenario.timing.ts,
             substeps: p.substeps,
-            safe_command: 0.0,
+            safe_command: scenario.pipeline.safe_command,
             k: 0,
             x: p.x0,
             u_applied_prev: 0.0,

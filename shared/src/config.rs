@@ -26,6 +26,10 @@ pub struct Scenario {
     pub controller: ControllerConfig,
     #[serde(default)]
     pub metrics: MetricsConfig,
+    #[serde(default)]
+    pub pipeline: PipelineConfig,
+    #[serde(default)]
+    pub processes: ProcessesConfig,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -292,6 +296,104 @@ impl Default for MetricsConfig {
     }
 }
 
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// The plant ticks on an absolute CLOCK_MONOTONIC schedule at `Ts`.
+    #[default]
+    Realtime,
+    /// No sleeping: the plant goes on as soon as command `k` arrives.
+    Lockstep,
+}
+
+impl ClockMode {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            ClockMode::Realtime => "realtime",
+            ClockMode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// How the multi-process pipeline runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PipelineConfig {
+    #[serde(default)]
+    pub mode: ClockMode,
+    /// Real time: command `k` must arrive within this fraction of a period
+    /// after measurement `k` is due; later commands count as deadline misses.
+    #[serde(default = "default_deadline_fraction")]
+    pub deadline_fraction: f64,
+    /// After this many consecutive misses the plant applies `safe_command`.
+    #[serde(default = "default_max_misses")]
+    pub max_consecutive_misses: u32,
+    /// The command a plant applies when it cannot trust the controller.
+    #[serde(default)]
+    pub safe_command: f64,
+    /// Seconds every process waits for the others to connect.
+    #[serde(default = "default_startup_timeout")]
+    pub startup_timeout: f64,
+    /// Seconds a stage waits for its input before it reports the run as hung.
+    #[serde(default = "default_input_timeout")]
+    pub input_timeout: f64,
+    /// The logger flushes its files at least this often (seconds).
+    #[serde(default = "default_flush_interval")]
+    pub flush_interval: f64,
+}
+
+fn default_deadline_fraction() -> f64 {
+    1.0
+}
+fn default_max_misses() -> u32 {
+    10
+}
+fn default_startup_timeout() -> f64 {
+    10.0
+}
+fn default_input_timeout() -> f64 {
+    5.0
+}
+fn default_flush_interval() -> f64 {
+    0.1
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            mode: ClockMode::default(),
+            deadline_fraction: default_deadline_fraction(),
+            max_consecutive_misses: default_max_misses(),
+            safe_command: 0.0,
+            startup_timeout: default_startup_timeout(),
+            input_timeout: default_input_timeout(),
+            flush_interval: default_flush_interval(),
+        }
+    }
+}
+
+/// The command line of each role. Absent roles run the project's own
+/// process; a real actuator replaces `plant` by naming its executable.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessesConfig {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<ProcessConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimator: Option<ProcessConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ProcessConfig>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub logger: Option<ProcessConfig>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessConfig {
+    /// Program and arguments; the supervisor appends the node arguments.
+    pub command: Vec<String>,
+}
+
 /// One broken rule, naming the key it concerns.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Problem {
@@ -384,7 +486,51 @@ impl Scenario {
         self.validate_controller(&mut v);
         v.positive("metrics.settling_band", self.metrics.settling_band);
         v.positive("metrics.sliding_band", self.metrics.sliding_band);
+        self.validate_pipeline(&mut v);
         v.problems
+    }
+
+    fn validate_pipeline(&self, v: &mut Validator) {
+        let p = &self.pipeline;
+        if v.positive("pipeline.deadline_fraction", p.deadline_fraction)
+            && p.deadline_fraction > 1.0
+        {
+            v.problem(
+                "pipeline.deadline_fraction",
+                "must not exceed 1 (command k is due before tick k + 1)",
+            );
+        }
+        if p.max_consecutive_misses == 0 {
+            v.problem("pipeline.max_consecutive_misses", "must be at least 1");
+        }
+        v.finite("pipeline.safe_command", p.safe_command);
+        if let Some(s) = &self.plant.saturation {
+            if p.safe_command.is_finite() && !(s.u_min..=s.u_max).contains(&p.safe_command) {
+                v.problem(
+                    "pipeline.safe_command",
+                    "must lie within plant.saturation [u_min, u_max]",
+                );
+            }
+        }
+        v.positive("pipeline.startup_timeout", p.startup_timeout);
+        v.positive("pipeline.input_timeout", p.input_timeout);
+        v.positive("pipeline.flush_interval", p.flush_interval);
+        let roles = [
+            ("plant", &self.processes.plant),
+            ("estimator", &self.processes.estimator),
+            ("controller", &self.processes.controller),
+            ("logger", &self.processes.logger),
+        ];
+        for (role, process) in roles {
+            if let Some(p) = process {
+                if p.command.first().is_none_or(|c| c.trim().is_empty()) {
+                    v.problem(
+                        &format!("processes.{role}.command"),
+                        "must name a program as its first element",
+                    );
+                }
+            }
+        }
     }
 
     fn validate_timing(&self, v: &mut Validator) {

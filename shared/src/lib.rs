@@ -3,12 +3,16 @@
 //! power used by every terminal sliding law, Lemma 1's bound, and the records
 //! that pass between stages.
 
+pub mod clock;
 pub mod config;
 pub mod digest;
+pub mod ipc;
 pub mod lemma;
 pub mod math;
 pub mod model;
+pub mod node;
 pub mod record;
+pub mod samples;
 
 pub use config::{ConfigError, Problem, Scenario};
 pub use digest::TrajectoryDigest;

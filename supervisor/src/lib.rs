@@ -3,6 +3,7 @@
 //! scenarios, and the run summary.
 
 pub mod inproc;
+pub mod pipeline;
 pub mod scenarios;
 pub mod summary;
 

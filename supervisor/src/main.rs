@@ -7,21 +7,48 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use serde_json::json;
 
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::{ConfigError, Scenario};
 use nbeam_supervisor::scenarios::{self, TABLE2};
-use nbeam_supervisor::{inproc, summary};
+use nbeam_supervisor::{inproc, pipeline, summary};
 
-/// Prescribed-time vibration control of a nanobeam: simulate, compare with the paper.
+/// Prescribed-time vibration control of a nanobeam: run the multi-process
+/// pipeline, simulate in-process, compare with the paper.
 #[derive(Parser)]
-#[command(name = "supervisor", version, about)]
+#[command(name = "supervisor", version)]
 struct Cli {
-    /// Without a subcommand: `simulate` of the embedded default scenario.
+    /// Without a subcommand: `run` of the embedded default scenario (7.3) in real time for 10 s.
     #[command(subcommand)]
     command: Option<Command>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run a scenario as the pipeline of four processes over shared memory.
+    Run {
+        /// Scenario TOML file (default: the embedded 7.3 adaptive scenario).
+        config: Option<PathBuf>,
+        /// Clock mode, overriding pipeline.mode.
+        #[arg(long, value_enum)]
+        mode: Option<Mode>,
+        /// Simulated seconds, overriding timing.duration.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Parent directory of the run directory.
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run one pipeline process (the supervisor starts these itself).
+    #[command(hide = true)]
+    Node {
+        #[arg(value_enum)]
+        role: NodeRole,
+        #[command(flatten)]
+        args: nbeam_shared::node::NodeArgs,
+    },
     /// Run one scenario in-process (default: the embedded 7.3 adaptive scenario).
     Simulate {
         /// Scenario TOML file.
@@ -42,6 +69,20 @@ enum Command {
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
         seeds: u64,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Mode {
+    Realtime,
+    Lockstep,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum NodeRole {
+    Plant,
+    Estimator,
+    Controller,
+    Logger,
 }
 
 /// Exit status for a configuration error.
@@ -210,14 +251,73 @@ fn table2(json_out: bool, seeds: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn run(
+    config: Option<PathBuf>,
+    mode: Option<Mode>,
+    duration: Option<f64>,
+    out: PathBuf,
+    json_out: bool,
+) -> anyhow::Result<u8> {
+    use std::io::IsTerminal;
+    let scenario = load(config.as_ref())?;
+    let options = pipeline::RunOptions {
+        mode: mode.map(|m| match m {
+            Mode::Realtime => ClockMode::Realtime,
+            Mode::Lockstep => ClockMode::Lockstep,
+        }),
+        duration,
+        out,
+        progress: !json_out && std::io::stderr().is_terminal(),
+    };
+    let outcome = pipeline::run(&scenario, &options)?;
+    if json_out {
+        println!("{}", outcome.summary);
+    } else {
+        print!("{}", pipeline::summary::text(&outcome));
+    }
+    Ok(outcome.exit_code())
+}
+
+fn node(role: NodeRole, args: &nbeam_shared::node::NodeArgs) -> ExitCode {
+    let (name, result) = match role {
+        NodeRole::Plant => (nbeam_plant::process::ROLE, nbeam_plant::process::run(args)),
+        NodeRole::Estimator => (
+            nbeam_estimator::process::ROLE,
+            nbeam_estimator::process::run(args),
+        ),
+        NodeRole::Controller => (
+            nbeam_controller::process::ROLE,
+            nbeam_controller::process::run(args),
+        ),
+        NodeRole::Logger => (
+            nbeam_logger::process::ROLE,
+            nbeam_logger::process::run(args),
+        ),
+    };
+    nbeam_shared::node::exit_with(name, result)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let command = cli.command.unwrap_or(Command::Simulate {
+    let command = cli.command.unwrap_or(Command::Run {
         config: None,
+        mode: None,
+        duration: None,
+        out: PathBuf::from("runs"),
         json: false,
-        csv: None,
     });
     let result = match command {
+        Command::Node { role, args } => return node(role, &args),
+        Command::Run {
+            config,
+            mode,
+            duration,
+            out,
+            json,
+        } => match run(config, mode, duration, out, json) {
+            Ok(code) => return ExitCode::from(code),
+            Err(e) => Err(e),
+        },
         Command::Simulate { config, json, csv } => simulate(config, json, csv),
         Command::Table2 { json, seeds } => table2(json, seeds),
     };

@@ -1,0 +1,35 @@
+//! The estimator as a process: measurement `k` in, estimate `k` out.
+
+use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::ipc::{self, topic};
+use nbeam_shared::node::{self, NodeArgs};
+use nbeam_shared::samples::{Estimate, Measurement, FLAG_END};
+use nbeam_shared::Coefficients;
+
+use crate::Estimator;
+
+pub const ROLE: &str = "estimator";
+
+pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
+    ipc::quiet_logging();
+    let scenario = node::load_scenario(args)?;
+    let coefficients = scenario
+        .model
+        .stated_coefficients()
+        .unwrap_or(Coefficients::PAPER);
+    let mut estimator = Estimator::from_scenario(&scenario, coefficients)?;
+    let report = node::run_transform::<Measurement, Estimate>(
+        ROLE,
+        args,
+        &scenario,
+        (topic::MEASUREMENT, topic::ESTIMATE),
+        |m| Estimate::from_output(&estimator.step(&m.to_input()), monotonic_ns()),
+        |m| Estimate {
+            seq: m.seq,
+            stamp_ns: monotonic_ns(),
+            flags: FLAG_END,
+            ..Estimate::default()
+        },
+    )?;
+    node::write_report(&args.run_dir, ROLE, &report)
+}

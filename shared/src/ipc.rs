@@ -1,0 +1,361 @@
+//! The pipeline's transport: iceoryx2 services named `<prefix>/<topic>`,
+//! each a publish-subscribe service paired with an event service of the same
+//! name. A sender publishes then notifies; a receiver blocks on the event in
+//! a WaitSet, drains the listener, then takes every waiting sample.
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use iceoryx2::waitset::WaitSetRunResult;
+
+/// The inter-process service type of every port.
+pub type Ipc = ipc::Service;
+
+/// Topic names under a run's prefix.
+pub mod topic {
+    pub const MEASUREMENT: &str = "measurement";
+    pub const TRUTH: &str = "truth";
+    pub const ESTIMATE: &str = "estimate";
+    pub const COMMAND: &str = "command";
+    pub const STATUS: &str = "status";
+    /// Event only: the supervisor's start and stop requests to the plant.
+    pub const CONTROL: &str = "control";
+}
+
+/// Event ids on the control service.
+pub mod control {
+    pub const START: usize = 1;
+    pub const STOP: usize = 2;
+}
+
+/// Service limits; every process opens a service with the same values, and a
+/// foreign process must ask for no more than these.
+pub mod limits {
+    /// Samples a subscriber can hold before the oldest is overwritten.
+    pub const SUBSCRIBER_BUFFER: usize = 4096;
+    pub const MAX_SUBSCRIBERS: usize = 6;
+    pub const MAX_PUBLISHERS: usize = 2;
+    pub const MAX_LISTENERS: usize = 6;
+    pub const MAX_NOTIFIERS: usize = 4;
+    pub const MAX_NODES: usize = 16;
+}
+
+/// Delivery semantics of a topic's samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// A full subscriber buffer drops its oldest sample: a publisher never
+    /// waits (real time; losses show as gaps in `seq`).
+    Overwrite,
+    /// A full subscriber buffer makes the publisher wait: nothing is lost
+    /// (lockstep, where no deadline exists).
+    Lossless,
+}
+
+impl Delivery {
+    pub fn for_mode(mode: crate::config::ClockMode) -> Delivery {
+        match mode {
+            crate::config::ClockMode::Realtime => Delivery::Overwrite,
+            crate::config::ClockMode::Lockstep => Delivery::Lossless,
+        }
+    }
+}
+
+/// A transport failure, naming the service and what was being done.
+#[derive(Debug, thiserror::Error)]
+#[error("service {service}: {action}: {detail}")]
+pub struct IpcError {
+    pub service: String,
+    pub action: &'static str,
+    pub detail: String,
+    /// iceoryx2 reported that the two sides disagree on the sample type.
+    pub incompatible_type: bool,
+}
+
+impl IpcError {
+    fn new(service: &str, action: &'static str, detail: impl Debug) -> IpcError {
+        let detail = format!("{detail:?}");
+        IpcError {
+            service: service.to_string(),
+            action,
+            incompatible_type: detail.contains("IncompatibleTypes"),
+            detail,
+        }
+    }
+}
+
+/// `<prefix>/<topic>`.
+pub fn service_name_of(prefix: &str, topic: &str) -> String {
+    format!("{prefix}/{topic}")
+}
+
+fn service_name(prefix: &str, topic: &str) -> Result<(String, ServiceName), IpcError> {
+    let text = service_name_of(prefix, topic);
+    let name = ServiceName::new(&text).map_err(|e| IpcError::new(&text, "invalid name", e))?;
+    Ok((text, name))
+}
+
+/// Quiet iceoryx2's own logging unless the user asks for it
+/// (`IOX2_LOG_LEVEL`): by default every process warns that it loaded no
+/// config file.
+pub fn quiet_logging() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// A node named after the process's role.
+pub fn node(role: &str) -> Result<Node<Ipc>, IpcError> {
+    let name = NodeName::new(role).map_err(|e| IpcError::new(role, "invalid node name", e))?;
+    NodeBuilder::new()
+        .name(&name)
+        .create::<Ipc>()
+        .map_err(|e| IpcError::new(role, "create node", e))
+}
+
+/// The publish-subscribe half of a topic.
+pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    prefix: &str,
+    topic: &str,
+    delivery: Delivery,
+) -> Result<(String, publish_subscribe::PortFactory<Ipc, T, ()>), IpcError> {
+    let (text, name) = service_name(prefix, topic)?;
+    let service = node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .max_publishers(limits::MAX_PUBLISHERS)
+        .max_subscribers(limits::MAX_SUBSCRIBERS)
+        .subscriber_max_buffer_size(limits::SUBSCRIBER_BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(delivery == Delivery::Overwrite)
+        .max_nodes(limits::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::new(&text, "open publish-subscribe service", e))?;
+    Ok((text, service))
+}
+
+/// The event half of a topic.
+pub fn open_event(
+    node: &Node<Ipc>,
+    prefix: &str,
+    topic: &str,
+) -> Result<(String, event::PortFactory<Ipc>), IpcError> {
+    let (text, name) = service_name(prefix, topic)?;
+    let service = node
+        .service_builder(&name)
+        .event()
+        .max_listeners(limits::MAX_LISTENERS)
+        .max_notifiers(limits::MAX_NOTIFIERS)
+        .max_nodes(limits::MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::new(&text, "open event service", e))?;
+    Ok((text, service))
+}
+
+/// The sending end of a topic.
+pub struct Outlet<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    publisher: Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
+    _event: event::PortFactory<Ipc>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
+    pub fn open(
+        node: &Node<Ipc>,
+        prefix: &str,
+        topic: &str,
+        delivery: Delivery,
+    ) -> Result<Outlet<T>, IpcError> {
+        let (name, service) = open_topic::<T>(node, prefix, topic, delivery)?;
+        let (_, event) = open_event(node, prefix, topic)?;
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(match delivery {
+                Delivery::Overwrite => BackpressureStrategy::DiscardData,
+                Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
+            })
+            .create()
+            .map_err(|e| IpcError::new(&name, "create publisher", e))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| IpcError::new(&name, "create notifier", e))?;
+        Ok(Outlet {
+            name,
+            publisher,
+            notifier,
+            _service: service,
+            _event: event,
+        })
+    }
+
+    /// Publish one sample (written in place into shared memory) and wake the
+    /// receivers.
+    #[inline]
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| IpcError::new(&self.name, "loan sample", e))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| IpcError::new(&self.name, "send sample", e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| IpcError::new(&self.name, "notify", e))?;
+        Ok(())
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// The receiving end of a topic.
+pub struct Inlet<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    subscriber: Subscriber<Ipc, T, ()>,
+    listener: Listener<Ipc>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
+    _event: event::PortFactory<Ipc>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
+    pub fn open(
+        node: &Node<Ipc>,
+        prefix: &str,
+        topic: &str,
+        delivery: Delivery,
+    ) -> Result<Inlet<T>, IpcError> {
+        let (name, service) = open_topic::<T>(node, prefix, topic, delivery)?;
+        let (_, event) = open_event(node, prefix, topic)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(limits::SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| IpcError::new(&name, "create subscriber", e))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| IpcError::new(&name, "create listener", e))?;
+        Ok(Inlet {
+            name,
+            subscriber,
+            listener,
+            _service: service,
+            _event: event,
+        })
+    }
+
+    /// The next waiting sample, if any (a copy: samples are small).
+    #[inline]
+    pub fn try_receive(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(IpcError::new(&self.name, "receive", e)),
+        }
+    }
+
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    /// Consume pending wake-ups, so that the next wait blocks.
+    #[inline]
+    pub fn drain(&self) {
+        // A failed drain shows up as an early wake-up, which every caller
+        // tolerates by re-checking its own deadline.
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// Why a wait ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// An event arrived or the timeout passed: look at the inputs.
+    Checked,
+    /// SIGTERM or SIGINT reached this process.
+    TerminationRequested,
+}
+
+/// Block on a WaitSet until an attached event arrives or `timeout` passes.
+/// Attach the listeners first; `drain` must consume their pending events.
+pub fn wait(
+    waitset: &WaitSet<Ipc>,
+    timeout: Duration,
+    mut drain: impl FnMut(),
+) -> Result<Wake, IpcError> {
+    let result = waitset
+        .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+        .map_err(|e| IpcError::new("waitset", "wait", e))?;
+    drain();
+    Ok(match result {
+        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
+            Wake::TerminationRequested
+        }
+        WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => Wake::Checked,
+    })
+}
+
+/// A WaitSet that reports SIGTERM and SIGINT as [`Wake::TerminationRequested`].
+pub fn waitset() -> Result<WaitSet<Ipc>, IpcError> {
+    WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| IpcError::new("waitset", "create", e))
+}
+
+/// Attach a listener to a WaitSet.
+pub fn attach<'w, 'a>(
+    waitset: &'w WaitSet<Ipc>,
+    listener: &'a Listener<Ipc>,
+) -> Result<WaitSetGuard<'w, 'a, Ipc>, IpcError> {
+    waitset
+        .attach_notification(listener)
+        .map_err(|e| IpcError::new("waitset", "attach listener", e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samples::Measurement;
+
+    fn prefix(tag: &str) -> String {
+        format!("nbeam-test/{tag}/{}", std::process::id())
+    }
+
+    #[test]
+    fn a_slow_subscriber_keeps_a_full_buffer_of_samples_in_order() {
+        quiet_logging();
+        let node = node("ipc-test").expect("node");
+        let p = prefix("buffer");
+        let d = Delivery::Overwrite;
+        let inlet = Inlet::<Measurement>::open(&node, &p, topic::MEASUREMENT, d).expect("inlet");
+        let outlet = Outlet::<Measurement>::open(&node, &p, topic::MEASUREMENT, d).expect("outlet");
+        let n = limits::SUBSCRIBER_BUFFER as u64;
+        for seq in 0..n {
+            outlet
+                .send(Measurement {
+                    seq,
+                    ..Measurement::default()
+                })
+                .expect("send");
+        }
+        let mut got = Vec::new();
+        while let Some(m) = inlet.try_receive().expect("receive") {
+            got.push(m.seq);
+        }
+        assert_eq!(got, (0..n).collect::<Vec<_>>());
+    }
+}

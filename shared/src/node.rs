@@ -1,0 +1,275 @@
+//! What every pipeline process shares: its command line, start-up, the
+//! report it leaves in the run directory, and the loop of a stage that turns
+//! one topic into another.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use crate::clock::{cpu_time_s, monotonic_ns};
+use crate::ipc::{self, Inlet, Ipc, Outlet, Wake};
+use crate::{ConfigError, Scenario};
+
+/// The arguments the supervisor passes to every process.
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    /// The run's resolved scenario (the copy in the run directory).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// The run's service prefix: services are `<prefix>/<topic>`.
+    #[arg(long)]
+    pub prefix: String,
+    /// Where the process writes its report.
+    #[arg(long)]
+    pub run_dir: PathBuf,
+}
+
+/// A standalone process's command line.
+#[derive(Debug, clap::Parser)]
+pub struct NodeCli {
+    #[command(flatten)]
+    pub args: NodeArgs,
+}
+
+/// Exit status of a process whose scenario is invalid.
+pub const EXIT_CONFIG: u8 = 2;
+
+/// Turn a process's result into its exit status, printing the error.
+pub fn exit_with(role: &str, result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{role}: {e:#}");
+            if e.downcast_ref::<ConfigError>().is_some() {
+                ExitCode::from(EXIT_CONFIG)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}
+
+/// Load the run's scenario; the pipeline needs stated coefficients (the
+/// supervisor resolves `[model.beam]` before it writes the run's copy).
+pub fn load_scenario(args: &NodeArgs) -> anyhow::Result<Scenario> {
+    let scenario = Scenario::load(&args.scenario)?;
+    if scenario.model.beam.is_some() {
+        anyhow::bail!(
+            "{}: [model.beam] must be resolved to k1, k2, g before a pipeline process reads it (the supervisor does this)",
+            args.scenario.display()
+        );
+    }
+    Ok(scenario)
+}
+
+/// Percentiles of a histogram of nanoseconds, in microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Percentiles {
+    pub count: u64,
+    pub p50: f64,
+    pub p99: f64,
+    pub p999: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    pub fn of(h: &Histogram<u64>) -> Percentiles {
+        let us = |v: u64| v as f64 / 1000.0;
+        if h.is_empty() {
+            return Percentiles::default();
+        }
+        Percentiles {
+            count: h.len(),
+            p50: us(h.value_at_quantile(0.5)),
+            p99: us(h.value_at_quantile(0.99)),
+            p999: us(h.value_at_quantile(0.999)),
+            max: us(h.max()),
+        }
+    }
+}
+
+/// A histogram of nanoseconds from 1 ns to 100 s, 3 significant digits;
+/// `record` saturates instead of failing.
+pub fn ns_histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("static histogram bounds are valid")
+}
+
+/// What every process reports when it ends.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    pub role: String,
+    pub pid: u32,
+    /// Samples handled.
+    pub handled: u64,
+    /// Time from taking an input to having published the output.
+    pub handling_us: Percentiles,
+    pub cpu_user_s: f64,
+    pub cpu_system_s: f64,
+    pub wall_s: f64,
+    /// Inputs rejected as invalid (non-finite, seq going backwards).
+    pub rejected: u64,
+    /// How the process ended: "end of run", "terminated", or an error.
+    pub ended_by: String,
+    /// What the stage corrected or regularised, by name.
+    #[serde(default)]
+    pub counters: std::collections::BTreeMap<String, u64>,
+}
+
+impl ProcessReport {
+    pub fn new(role: &str) -> ProcessReport {
+        ProcessReport {
+            role: role.to_string(),
+            pid: std::process::id(),
+            ..ProcessReport::default()
+        }
+    }
+
+    /// Fill in CPU and wall time; `started_ns` is when the process began work.
+    pub fn close(&mut self, started_ns: u64, ended_by: &str) {
+        let (user, system) = cpu_time_s();
+        self.cpu_user_s = user;
+        self.cpu_system_s = system;
+        self.wall_s = (monotonic_ns().saturating_sub(started_ns)) as f64 * 1e-9;
+        self.ended_by = ended_by.to_string();
+    }
+}
+
+/// `<run_dir>/<role>.report.json`.
+pub fn report_path(run_dir: &Path, role: &str) -> PathBuf {
+    run_dir.join(format!("{role}.report.json"))
+}
+
+/// Write a report atomically (temporary file, then rename) so a reader never
+/// sees half of it.
+pub fn write_report<R: Serialize>(run_dir: &Path, role: &str, report: &R) -> anyhow::Result<()> {
+    let path = report_path(run_dir, role);
+    let tmp = path.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(report).context("serialising the report")?;
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// A sample that can end a run.
+pub trait Sequenced {
+    fn seq(&self) -> u64;
+    fn is_end(&self) -> bool;
+}
+
+/// The loop of a stage that maps each sample of `input` to one of `output`
+/// (the estimator and the controller): block on the input's event, drain it,
+/// step every waiting sample in order, publish, repeat until the end marker
+/// or SIGTERM. `end` builds the output's end marker from the input's.
+pub fn run_transform<I, O>(
+    role: &str,
+    args: &NodeArgs,
+    scenario: &Scenario,
+    topics: (&str, &str),
+    mut step: impl FnMut(&I) -> O,
+    end: impl Fn(&I) -> O,
+) -> anyhow::Result<ProcessReport>
+where
+    I: std::fmt::Debug + ZeroCopySend + Copy + Sequenced + 'static,
+    O: std::fmt::Debug + ZeroCopySend + Copy + 'static,
+{
+    let started = monotonic_ns();
+    let node = ipc::node(role)?;
+    let delivery = ipc::Delivery::for_mode(scenario.pipeline.mode);
+    let inlet = Inlet::<I>::open(&node, &args.prefix, topics.0, delivery)?;
+    let outlet = Outlet::<O>::open(&node, &args.prefix, topics.1, delivery)?;
+    let waitset = ipc::waitset()?;
+    let _guard = ipc::attach(&waitset, inlet.listener())?;
+
+    let mut report = ProcessReport::new(role);
+    let mut handling = ns_histogram();
+    let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
+    let input_timeout = Duration::from_secs_f64(scenario.pipeline.input_timeout);
+    let mut last_input = monotonic_ns();
+    let mut seen_any = false;
+    let mut expected: u64 = 0;
+    loop {
+        let patience = if seen_any {
+            input_timeout
+        } else {
+            startup + input_timeout
+        };
+        let idle = Duration::from_nanos(monotonic_ns().saturating_sub(last_input));
+        if idle >= patience {
+            anyhow::bail!(
+                "no sample on {} for {:.1} s: the producer is dead or hung",
+                inlet.name(),
+                idle.as_secs_f64()
+            );
+        }
+        if ipc::wait(&waitset, patience - idle, || inlet.drain())? == Wake::TerminationRequested {
+            report.handling_us = Percentiles::of(&handling);
+            report.close(started, "terminated");
+            return Ok(report);
+        }
+        while let Some(sample) = inlet.try_receive()? {
+            let taken = monotonic_ns();
+            last_input = taken;
+            seen_any = true;
+            if sample.is_end() {
+                outlet.send(end(&sample))?;
+                report.handling_us = Percentiles::of(&handling);
+                report.close(started, "end of run");
+                return Ok(report);
+            }
+            if sample.seq() < expected {
+                // A sample from the past would rewind the stage's state.
+                report.rejected += 1;
+                continue;
+            }
+            expected = sample.seq() + 1;
+            let out = step(&sample);
+            outlet.send(out)?;
+            handling.saturating_record(monotonic_ns().saturating_sub(taken));
+            report.handled += 1;
+        }
+    }
+}
+
+impl Sequenced for crate::samples::Measurement {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn is_end(&self) -> bool {
+        self.flags & crate::samples::FLAG_END != 0
+    }
+}
+
+impl Sequenced for crate::samples::Estimate {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn is_end(&self) -> bool {
+        self.flags & crate::samples::FLAG_END != 0
+    }
+}
+
+impl Sequenced for crate::samples::Command {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn is_end(&self) -> bool {
+        self.flags & crate::samples::FLAG_END != 0
+    }
+}
+
+impl Sequenced for crate::samples::PlantTruth {
+    fn seq(&self) -> u64 {
+        self.seq
+    }
+    fn is_end(&self) -> bool {
+        self.flags & crate::samples::FLAG_END != 0
+    }
+}
+
+/// Helper for process mains: the node's type for callers that hold one.
+pub type IpcNode = iceoryx2::node::Node<Ipc>;

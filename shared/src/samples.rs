@@ -1,0 +1,308 @@
+//! The samples exchanged through shared memory: the pipeline's ABI.
+//!
+//! Plain `#[repr(C)]` structs of 8-byte fields (and 4-byte flags with
+//! explicit padding), no pointers, so that a C, C++ or Python process lays
+//! them out byte for byte (see the README's table). Each carries a stable
+//! iceoryx2 type name; a peer must announce the same name, size and alignment
+//! or iceoryx2 refuses the connection. Stamps are CLOCK_MONOTONIC
+//! nanoseconds, comparable across the processes of one machine.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::record::{CommandOut, EstimateOut, MeasurementIn};
+
+/// Set on the last sample of a run on every topic: the producer stops after it.
+pub const FLAG_END: u32 = 1 << 31;
+
+/// Measurement `k`, published by the plant (or the actuator) at tick `k`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("nbeam::Measurement")]
+#[repr(C)]
+pub struct Measurement {
+    /// Tick index `k`, from 0, +1 per period.
+    pub seq: u64,
+    /// Simulated (plant) time `t_k = k Ts`, s.
+    pub t: f64,
+    /// CLOCK_MONOTONIC when published, ns.
+    pub stamp_ns: u64,
+    /// Output `y = x1 + v`.
+    pub y: f64,
+    /// Directly measured `[x1, x2]` where the rig measures them.
+    pub x_measured: [f64; 2],
+    /// The command the plant actually applied over `[t_{k-1}, t_k)`, after its limits.
+    pub u_applied: f64,
+    /// `FLAG_END` on the last sample.
+    pub flags: u32,
+    pub _pad: u32,
+}
+
+/// Truth at tick `k` (simulation only), published once command `k` is applied.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("nbeam::PlantTruth")]
+#[repr(C)]
+pub struct PlantTruth {
+    pub seq: u64,
+    pub t: f64,
+    pub stamp_ns: u64,
+    /// True `[x1, x2]` at `t_k`.
+    pub x: [f64; 2],
+    /// Disturbance `d(t_k)`.
+    pub d: f64,
+    /// The command applied over `[t_k, t_{k+1})`.
+    pub u_applied: f64,
+    /// `plant_flags` bits.
+    pub flags: u32,
+    pub _pad: u32,
+}
+
+/// Bits of [`PlantTruth::flags`].
+pub mod plant_flags {
+    /// Command `k` missed its deadline; the previous command was held.
+    pub const DEADLINE_MISSED: u32 = 1 << 0;
+    /// Too many consecutive misses; the safe command was applied.
+    pub const SAFE_COMMAND: u32 = 1 << 1;
+    /// The saturation (18) limited the command.
+    pub const SATURATED: u32 = 1 << 2;
+    /// The command was not finite and was replaced.
+    pub const NON_FINITE_REPLACED: u32 = 1 << 3;
+}
+
+/// Estimate `k`, published by the estimator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("nbeam::Estimate")]
+#[repr(C)]
+pub struct Estimate {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// `[x̂1, x̂2]`.
+    pub x_hat: [f64; 2],
+    /// `K̂1`.
+    pub k1_hat: f64,
+    /// Diagonal of the covariance `P` (zeros for measured states).
+    pub p_diag: [f64; 3],
+    pub flags: u32,
+    pub _pad: u32,
+}
+
+/// Command `k`, published by the controller.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("nbeam::Command")]
+#[repr(C)]
+pub struct Command {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// Requested input `u_c` for `[t_k, t_{k+1})`.
+    pub u: f64,
+    /// Disturbance estimate `d̂` (`D̂` in the saturated law).
+    pub d_hat: f64,
+    /// Observer variable `s`.
+    pub s: f64,
+    /// Sliding variable `s2` (SMC: its `s`).
+    pub s2: f64,
+    /// `record::command_flags` bits, and `FLAG_END`.
+    pub flags: u32,
+    pub _pad: u32,
+}
+
+/// Progress of the plant, published about ten times a second.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("nbeam::PlantStatus")]
+#[repr(C)]
+pub struct PlantStatus {
+    pub seq: u64,
+    pub t: f64,
+    pub loop_latency_p99_ns: u64,
+    pub deadline_misses: u64,
+}
+
+impl Measurement {
+    pub fn to_input(&self) -> MeasurementIn {
+        MeasurementIn {
+            seq: self.seq,
+            t: self.t,
+            y: self.y,
+            x_measured: self.x_measured,
+            u_applied_prev: self.u_applied,
+        }
+    }
+}
+
+impl Estimate {
+    pub fn from_output(e: &EstimateOut, stamp_ns: u64) -> Estimate {
+        Estimate {
+            seq: e.seq,
+            stamp_ns,
+            x_hat: e.x_hat,
+            k1_hat: e.k1_hat,
+            p_diag: e.p_diag,
+            flags: 0,
+            _pad: 0,
+        }
+    }
+
+    pub fn to_output(&self) -> EstimateOut {
+        EstimateOut {
+            seq: self.seq,
+            x_hat: self.x_hat,
+            k1_hat: self.k1_hat,
+            p_diag: self.p_diag,
+        }
+    }
+}
+
+impl Command {
+    pub fn from_output(c: &CommandOut, stamp_ns: u64) -> Command {
+        Command {
+            seq: c.seq,
+            stamp_ns,
+            u: c.u,
+            d_hat: c.d_hat,
+            s: c.s,
+            s2: c.s2,
+            flags: c.flags,
+            _pad: 0,
+        }
+    }
+}
+
+/// One row of the README's ABI table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Field {
+    pub name: &'static str,
+    pub offset: usize,
+    pub ty: &'static str,
+}
+
+macro_rules! layout {
+    ($t:ty, $( $f:ident : $ty:literal ),* $(,)?) => {
+        &[ $( Field { name: stringify!($f), offset: core::mem::offset_of!($t, $f), ty: $ty } ),* ]
+    };
+}
+
+/// Field offsets of every sample, as the README documents them.
+pub fn layouts() -> [(&'static str, usize, &'static [Field]); 5] {
+    [
+        (
+            "nbeam::Measurement",
+            core::mem::size_of::<Measurement>(),
+            layout!(Measurement, seq: "u64", t: "f64", stamp_ns: "u64", y: "f64",
+                x_measured: "[f64; 2]", u_applied: "f64", flags: "u32", _pad: "u32"),
+        ),
+        (
+            "nbeam::PlantTruth",
+            core::mem::size_of::<PlantTruth>(),
+            layout!(PlantTruth, seq: "u64", t: "f64", stamp_ns: "u64", x: "[f64; 2]",
+                d: "f64", u_applied: "f64", flags: "u32", _pad: "u32"),
+        ),
+        (
+            "nbeam::Estimate",
+            core::mem::size_of::<Estimate>(),
+            layout!(Estimate, seq: "u64", stamp_ns: "u64", x_hat: "[f64; 2]", k1_hat: "f64",
+                p_diag: "[f64; 3]", flags: "u32", _pad: "u32"),
+        ),
+        (
+            "nbeam::Command",
+            core::mem::size_of::<Command>(),
+            layout!(Command, seq: "u64", stamp_ns: "u64", u: "f64", d_hat: "f64", s: "f64",
+                s2: "f64", flags: "u32", _pad: "u32"),
+        ),
+        (
+            "nbeam::PlantStatus",
+            core::mem::size_of::<PlantStatus>(),
+            layout!(PlantStatus, seq: "u64", t: "f64", loop_latency_p99_ns: "u64",
+                deadline_misses: "u64"),
+        ),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn measurement_layout_is_pinned() {
+        assert_eq!(size_of::<Measurement>(), 64);
+        assert_eq!(align_of::<Measurement>(), 8);
+        assert_eq!(offset_of!(Measurement, seq), 0);
+        assert_eq!(offset_of!(Measurement, t), 8);
+        assert_eq!(offset_of!(Measurement, stamp_ns), 16);
+        assert_eq!(offset_of!(Measurement, y), 24);
+        assert_eq!(offset_of!(Measurement, x_measured), 32);
+        assert_eq!(offset_of!(Measurement, u_applied), 48);
+        assert_eq!(offset_of!(Measurement, flags), 56);
+        assert_eq!(offset_of!(Measurement, _pad), 60);
+    }
+
+    #[test]
+    fn truth_layout_is_pinned() {
+        assert_eq!(size_of::<PlantTruth>(), 64);
+        assert_eq!(align_of::<PlantTruth>(), 8);
+        assert_eq!(offset_of!(PlantTruth, seq), 0);
+        assert_eq!(offset_of!(PlantTruth, t), 8);
+        assert_eq!(offset_of!(PlantTruth, stamp_ns), 16);
+        assert_eq!(offset_of!(PlantTruth, x), 24);
+        assert_eq!(offset_of!(PlantTruth, d), 40);
+        assert_eq!(offset_of!(PlantTruth, u_applied), 48);
+        assert_eq!(offset_of!(PlantTruth, flags), 56);
+    }
+
+    #[test]
+    fn estimate_layout_is_pinned() {
+        assert_eq!(size_of::<Estimate>(), 72);
+        assert_eq!(align_of::<Estimate>(), 8);
+        assert_eq!(offset_of!(Estimate, seq), 0);
+        assert_eq!(offset_of!(Estimate, stamp_ns), 8);
+        assert_eq!(offset_of!(Estimate, x_hat), 16);
+        assert_eq!(offset_of!(Estimate, k1_hat), 32);
+        assert_eq!(offset_of!(Estimate, p_diag), 40);
+        assert_eq!(offset_of!(Estimate, flags), 64);
+    }
+
+    #[test]
+    fn command_layout_is_pinned() {
+        assert_eq!(size_of::<Command>(), 56);
+        assert_eq!(align_of::<Command>(), 8);
+        assert_eq!(offset_of!(Command, seq), 0);
+        assert_eq!(offset_of!(Command, stamp_ns), 8);
+        assert_eq!(offset_of!(Command, u), 16);
+        assert_eq!(offset_of!(Command, d_hat), 24);
+        assert_eq!(offset_of!(Command, s), 32);
+        assert_eq!(offset_of!(Command, s2), 40);
+        assert_eq!(offset_of!(Command, flags), 48);
+    }
+
+    #[test]
+    fn status_layout_is_pinned() {
+        assert_eq!(size_of::<PlantStatus>(), 32);
+        assert_eq!(offset_of!(PlantStatus, loop_latency_p99_ns), 16);
+        assert_eq!(offset_of!(PlantStatus, deadline_misses), 24);
+    }
+
+    #[test]
+    fn type_names_are_stable() {
+        // Foreign processes match on these strings.
+        unsafe {
+            assert_eq!(Measurement::type_name(), "nbeam::Measurement");
+            assert_eq!(PlantTruth::type_name(), "nbeam::PlantTruth");
+            assert_eq!(Estimate::type_name(), "nbeam::Estimate");
+            assert_eq!(Command::type_name(), "nbeam::Command");
+            assert_eq!(PlantStatus::type_name(), "nbeam::PlantStatus");
+        }
+    }
+
+    #[test]
+    fn readme_table_matches_the_layout() {
+        let readme = include_str!("../../README.md");
+        for (name, size, fields) in layouts() {
+            assert!(
+                readme.contains(&format!("`{name}` ({size} bytes")),
+                "README lacks the heading for {name} ({size} bytes)"
+            );
+            for f in fields {
+                let row = format!("| `{}` | {} | {} |", f.name, f.offset, f.ty);
+                assert!(readme.contains(&row), "README lacks row {row} of {name}");
+            }
+        }
+    }
+}

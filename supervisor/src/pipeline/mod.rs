@@ -1,0 +1,161 @@
+//! The pipeline: four processes launched, connected, watched and stopped.
+//!
+//! `launch` spawns the roles (each in its own process group, so a terminal's
+//! Ctrl-C reaches only the supervisor), `handshake` waits until every port of
+//! every role is connected, then the plant is told to start; `watch` follows
+//! the children until the run ends or one fails, and `finish` gathers the
+//! reports the processes leave in the run directory.
+
+pub mod launch;
+pub mod run_dir;
+pub mod summary;
+pub mod watch;
+
+pub use launch::{Role, ROLES};
+pub use summary::PipelineOutcome;
+
+use std::path::PathBuf;
+
+use nbeam_shared::config::ClockMode;
+
+/// What the user asked `supervisor run` for.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub mode: Option<ClockMode>,
+    pub duration: Option<f64>,
+    /// Parent of the run directories.
+    pub out: PathBuf,
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// Exit statuses of `supervisor run`.
+pub mod exit {
+    pub const OK: u8 = 0;
+    pub const FAILURE: u8 = 1;
+    pub const CONFIG: u8 = 2;
+    /// A process failed (crashed, hung, or exited with an error).
+    pub const PROCESS_FAILED: u8 = 3;
+    /// Every process ended cleanly but samples were lost.
+    pub const SAMPLES_LOST: u8 = 4;
+    /// Stopped by SIGINT or SIGTERM.
+    pub const INTERRUPTED: u8 = 130;
+}
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use iceoryx2::prelude::*;
+
+use nbeam_shared::ipc;
+use nbeam_shared::Scenario;
+
+/// The scenario the processes read: overrides applied and `[model.beam]`
+/// replaced by the coefficients it gives.
+pub fn resolve(scenario: &Scenario, options: &RunOptions) -> Scenario {
+    let mut s = scenario.clone();
+    if let Some(mode) = options.mode {
+        s.pipeline.mode = mode;
+    }
+    if let Some(d) = options.duration {
+        s.timing.duration = d;
+    }
+    if s.model.beam.is_some() {
+        let c = crate::coefficients(&s);
+        s.model = nbeam_shared::config::ModelConfig {
+            k1: Some(c.k1),
+            k2: Some(c.k2),
+            g: Some(c.g),
+            beam: None,
+        };
+    }
+    s
+}
+
+/// Remove the resources of dead nodes (of any earlier run); returns how many.
+pub fn clean_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Run the scenario as a pipeline of processes.
+pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<PipelineOutcome> {
+    let resolved = resolve(scenario, options);
+    let problems = resolved.validate();
+    if !problems.is_empty() {
+        return Err(nbeam_shared::ConfigError::Invalid {
+            origin: "command-line overrides".to_string(),
+            problems,
+        }
+        .into());
+    }
+    ipc::quiet_logging();
+    let cleaned_before = clean_dead_nodes();
+    let run_dir = run_dir::create(&options.out, &resolved.name)?;
+    let scenario_path = run_dir.join("scenario.toml");
+    std::fs::write(&scenario_path, resolved.to_toml_string())
+        .with_context(|| format!("writing {}", scenario_path.display()))?;
+    let prefix = run_dir::unique_prefix(&resolved.name);
+    let node = ipc::node("supervisor")?;
+
+    let started = Instant::now();
+    let mut processes = Vec::new();
+    for role in ROLES {
+        match launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir) {
+            Ok(p) => processes.push(p),
+            Err(e) => {
+                watch::kill_all(&mut processes);
+                return Err(e);
+            }
+        }
+    }
+    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
+    let delivery = ipc::Delivery::for_mode(resolved.pipeline.mode);
+    if let Err(e) = launch::handshake(&node, &prefix, delivery, &mut processes, startup, &|| {
+        node.wait(Duration::ZERO).is_err()
+    }) {
+        watch::kill_all(&mut processes);
+        clean_dead_nodes();
+        return Err(e).with_context(|| {
+            format!(
+                "starting the pipeline (run directory {})",
+                run_dir.display()
+            )
+        });
+    }
+    let (ending, exits) = watch::watch(
+        &node,
+        &prefix,
+        &mut processes,
+        resolved.timing.steps(),
+        options.progress,
+    )?;
+    let wall = started.elapsed().as_secs_f64();
+    let cleaned = cleaned_before + clean_dead_nodes();
+    let outcome = summary::build(&resolved, &run_dir, &prefix, &ending, &exits, wall, cleaned);
+    let path = run_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&outcome.summary).context("serialising the summary")?;
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(outcome)
+}
+
+impl PipelineOutcome {
+    /// The exit status of `supervisor run`.
+    pub fn exit_code(&self) -> u8 {
+        match &self.ending {
+            watch::Ending::Interrupted => exit::INTERRUPTED,
+            watch::Ending::ProcessFailed { .. } => exit::PROCESS_FAILED,
+            watch::Ending::Completed if !self.all_clean => exit::PROCESS_FAILED,
+            watch::Ending::Completed if self.samples_lost > 0 => exit::SAMPLES_LOST,
+            watch::Ending::Completed => exit::OK,
+        }
+    }
+}

@@ -1,0 +1,156 @@
+//! The closed loop as four processes over iceoryx2, launched by the real
+//! `supervisor` binary.
+
+mod common;
+
+use common::{alive, exclusive, ipc_entries, json_of, supervisor, Scratch};
+use serde_json::Value;
+
+const PAPER: [&str; 4] = [
+    "../configs/paper-7.1-tsmc.toml",
+    "../configs/paper-7.2-tsmc-saturated.toml",
+    "../configs/paper-7.3-adaptive.toml",
+    "../configs/paper-7.4-smc.toml",
+];
+
+fn pids(summary: &Value) -> Vec<u32> {
+    summary["processes"]
+        .as_object()
+        .expect("processes")
+        .values()
+        .filter_map(|p| p["pid"].as_u64().map(|p| p as u32))
+        .collect()
+}
+
+#[test]
+fn lockstep_pipeline_equals_the_in_process_run_bit_for_bit() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("lockstep");
+    for config in PAPER {
+        let inproc = json_of(&supervisor(&["simulate", config, "--json"]));
+        let out = supervisor(&[
+            "run",
+            config,
+            "--mode",
+            "lockstep",
+            "--json",
+            "--out",
+            scratch.path(),
+        ]);
+        let piped = json_of(&out);
+        assert_eq!(out.status.code(), Some(0), "{config}: {piped:#}");
+        assert_eq!(piped["mode"], "lockstep");
+        assert_eq!(
+            piped["trajectory_digest"], inproc["trajectory_digest"],
+            "{config}: trajectories differ"
+        );
+        assert_eq!(
+            piped["metrics"], inproc["metrics"],
+            "{config}: metrics differ"
+        );
+        assert_eq!(piped["final"], inproc["final"], "{config}");
+        assert_eq!(piped["steps"], inproc["steps"], "{config}");
+        assert_eq!(piped["pipeline"]["samples_lost"], 0, "{config}");
+        assert_eq!(piped["pipeline"]["duplicates"], 0, "{config}");
+    }
+}
+
+#[test]
+fn realtime_run_loses_nothing_and_cleans_up_after_itself() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("realtime");
+    let before = ipc_entries();
+    let out = supervisor(&["run", "--duration", "2", "--json", "--out", scratch.path()]);
+    let s = json_of(&out);
+    assert_eq!(out.status.code(), Some(0), "{s:#}");
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["steps"], 2000);
+    let p = &s["pipeline"];
+    assert_eq!(p["samples_lost"], 0, "{p:#}");
+    assert_eq!(p["duplicates"], 0);
+    assert_eq!(p["ticks"], 2000);
+    // Every tick has a lateness; every command that made its deadline a latency.
+    assert_eq!(p["tick_lateness_us"]["count"], 2000);
+    let misses = p["deadline_misses"].as_u64().expect("misses");
+    assert_eq!(
+        p["loop_latency_us"]["count"]
+            .as_u64()
+            .expect("latency count")
+            + misses,
+        2000
+    );
+    for role in ["plant", "estimator", "controller", "logger"] {
+        assert_eq!(
+            s["processes"][role]["clean"], true,
+            "{role}: {:#}",
+            s["processes"][role]
+        );
+    }
+    // The run directory holds its record.
+    let dir = std::path::Path::new(s["run_dir"].as_str().expect("run_dir"));
+    for f in [
+        "scenario.toml",
+        "summary.json",
+        "trajectory.csv",
+        "measurement.csv",
+        "truth.csv",
+        "estimate.csv",
+        "command.csv",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing from {}", dir.display());
+    }
+    let rows = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory");
+    assert_eq!(rows.lines().count(), 2001);
+    // No process and no shared-memory resource outlives the run.
+    assert!(
+        alive(&pids(&s)).is_empty(),
+        "orphans: {:?}",
+        alive(&pids(&s))
+    );
+    let after = ipc_entries();
+    let left: Vec<_> = after.difference(&before).collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn two_pipelines_at_once_do_not_see_each_other() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("parallel");
+    let configs = [PAPER[0], PAPER[3]];
+    let expected: Vec<Value> = configs
+        .iter()
+        .map(|c| json_of(&supervisor(&["simulate", c, "--json"]))["trajectory_digest"].clone())
+        .collect();
+    let exe = env!("CARGO_BIN_EXE_supervisor");
+    let children: Vec<_> = configs
+        .iter()
+        .map(|c| {
+            std::process::Command::new(exe)
+                .args([
+                    "run",
+                    c,
+                    "--mode",
+                    "lockstep",
+                    "--json",
+                    "--out",
+                    scratch.path(),
+                ])
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawn supervisor")
+        })
+        .collect();
+    let summaries: Vec<Value> = children
+        .into_iter()
+        .map(|c| json_of(&c.wait_with_output().expect("wait")))
+        .collect();
+    assert_ne!(summaries[0]["prefix"], summaries[1]["prefix"]);
+    for (s, digest) in summaries.iter().zip(&expected) {
+        assert_eq!(&s["trajectory_digest"], digest, "{}", s["scenario"]);
+        assert_eq!(s["pipeline"]["duplicates"], 0);
+        assert_eq!(s["pipeline"]["samples_lost"], 0);
+        assert_eq!(s["pipeline"]["ticks"], 10_000);
+    }
+}
