@@ -1,1 +1,30 @@
-//! Benchmarks live in `benches/`; run them with `cargo bench -p nbeam-benches`.
+//! Benchmarks of the project: criterion micro benchmarks in `benches/`, and
+//! two binaries that run between real processes: `loop_bench` (the whole
+//! pipeline at several rates and wait strategies) and `transport_bench` (a
+//! three-hop chain over iceoryx2 and over Unix datagram sockets).
+
+use serde_json::{json, Value};
+
+/// What machine a result was measured on.
+pub fn machine() -> Value {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpuinfo
+        .lines()
+        .find_map(|l| l.strip_prefix("model name"))
+        .map(|l| l.trim_start_matches([' ', '\t', ':']).to_string());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| s.trim().to_string())
+        .ok();
+    json!({
+        "cpus": std::thread::available_parallelism().map_or(1, |n| n.get()),
+        "cpu_model": model,
+        "kernel": kernel,
+        "timer_slack_default_ns": 50_000,
+    })
+}
+
+/// Format an optional number for a table cell.
+pub fn cell(v: &Value, prec: usize) -> String {
+    v.as_f64()
+        .map_or_else(|| "–".to_string(), |x| format!("{x:.prec$}"))
+}

@@ -20,6 +20,7 @@ use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 use nbeam_shared::{Coefficients, Scenario};
 
 use crate::csv::RecordWriter;
+use crate::mcap_log::{McapLog, RunInfo};
 use crate::{Metrics, MetricsAccumulator, MetricsSpec};
 
 pub const ROLE: &str = "logger";
@@ -84,6 +85,10 @@ struct Slot {
     truth: Option<PlantTruth>,
     e: Option<Estimate>,
     c: Option<Command>,
+    /// Without a truth topic, the command applied over this period is known
+    /// only from the next measurement's `u_applied` (after the actuator's own
+    /// limits).
+    u_next: Option<f64>,
 }
 
 impl Slot {
@@ -91,14 +96,18 @@ impl Slot {
         self.m.is_some()
             && self.e.is_some()
             && self.c.is_some()
-            && (!truth_expected || self.truth.is_some())
+            && if truth_expected {
+                self.truth.is_some()
+            } else {
+                self.u_next.is_some()
+            }
     }
 
     fn record(&self) -> Option<StepRecord> {
         let (m, e, c) = (self.m?, self.e?, self.c?);
         let (x, d, u) = match self.truth {
             Some(t) => (t.x, t.d, t.u_applied),
-            None => ([f64::NAN; 2], f64::NAN, f64::NAN),
+            None => ([f64::NAN; 2], f64::NAN, self.u_next.unwrap_or(f64::NAN)),
         };
         Some(StepRecord {
             seq: m.seq,
@@ -202,7 +211,7 @@ impl TopicLog {
 }
 
 fn truth_expected(scenario: &Scenario) -> bool {
-    scenario.processes.plant.is_none()
+    scenario.simulated_plant()
 }
 
 pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
@@ -248,6 +257,16 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
     let trajectory_path = dir.join("trajectory.csv");
     let mut trajectory = RecordWriter::create(&trajectory_path)
         .with_context(|| format!("creating {}", trajectory_path.display()))?;
+    let mut mcap = McapLog::create(
+        dir,
+        &RunInfo {
+            scenario: scenario.name.clone(),
+            mode: scenario.pipeline.mode.as_str().to_string(),
+            ts: scenario.timing.ts,
+            prefix: prefix.clone(),
+            scenario_toml: std::fs::read_to_string(&args.scenario).ok(),
+        },
+    )?;
 
     let mut metrics = MetricsAccumulator::new(MetricsSpec::for_scenario(
         scenario,
@@ -275,6 +294,11 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
         let mut handled = 0u64;
 
         while let Some(m) = measurements.try_receive()? {
+            if !with_truth && m.seq > 0 {
+                if let Some(s) = joiner.slot(m.seq - 1) {
+                    s.u_next = Some(m.u_applied);
+                }
+            }
             let c = counts.entry(topic::MEASUREMENT).or_default();
             if m.is_end() {
                 c.ended = true;
@@ -290,6 +314,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
                 "{},{:?},{},{:?},{:?},{:?},{:?},{}",
                 m.seq, m.t, m.stamp_ns, m.y, m.x_measured[0], m.x_measured[1], m.u_applied, m.flags
             )?;
+            mcap.measurement(&m)?;
             c.received += 1;
             if c.check(&mut next[0], m.seq) {
                 if let Some(s) = joiner.slot(m.seq) {
@@ -313,6 +338,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
                 "{},{:?},{},{:?},{:?},{:?},{:?},{}",
                 t.seq, t.t, t.stamp_ns, t.x[0], t.x[1], t.d, t.u_applied, t.flags
             )?;
+            mcap.truth(&t)?;
             c.received += 1;
             if c.check(&mut next[1], t.seq) {
                 if let Some(s) = joiner.slot(t.seq) {
@@ -342,6 +368,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
                 e.p_diag[2],
                 e.flags
             )?;
+            mcap.estimate(&e)?;
             c.received += 1;
             if c.check(&mut next[2], e.seq) {
                 if let Some(s) = joiner.slot(e.seq) {
@@ -362,6 +389,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
                 "{},{},{:?},{:?},{:?},{:?},{}",
                 cmd.seq, cmd.stamp_ns, cmd.u, cmd.d_hat, cmd.s, cmd.s2, cmd.flags
             )?;
+            mcap.command(&cmd)?;
             c.received += 1;
             if c.check(&mut next[3], cmd.seq) {
                 if let Some(s) = joiner.slot(cmd.seq) {
@@ -389,6 +417,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
                 log.out.flush()?;
             }
             trajectory.flush()?;
+            mcap.flush()?;
         }
 
         let ended = |topic: &str| counts.get(topic).is_some_and(|c| c.ended);
@@ -417,6 +446,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
         log.out.get_ref().sync_data()?;
     }
     trajectory.finish().context("writing trajectory.csv")?;
+    mcap.finish()?;
     for t in [
         topic::MEASUREMENT,
         topic::TRUTH,

@@ -13,10 +13,11 @@ use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
 use nbeam_shared::clock::{monotonic_ns, sleep_until_ns};
-use nbeam_shared::config::ClockMode;
+use nbeam_shared::config::{ClockMode, WaitStrategy};
 use nbeam_shared::ipc::{self, control, topic, Inlet, Outlet, Wake};
 use nbeam_shared::node::{self, ns_histogram, NodeArgs, Percentiles, ProcessReport};
 use nbeam_shared::samples::{plant_flags, Command, Measurement, PlantStatus, PlantTruth, FLAG_END};
+use nbeam_shared::wait::WaitPolicy;
 use nbeam_shared::{Coefficients, Scenario};
 
 use crate::SimulatedPlant;
@@ -61,6 +62,9 @@ fn wait_for_start(
 ) -> anyhow::Result<bool> {
     let deadline = monotonic_ns() + timeout.as_nanos() as u64;
     loop {
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            return Ok(false);
+        }
         let mut start = false;
         let mut stop = false;
         control
@@ -70,7 +74,7 @@ fn wait_for_start(
                     control::STOP => stop = true,
                     _ => {}
                 },
-                nbeam_shared::clock::until(deadline),
+                nbeam_shared::clock::until(deadline).min(Duration::from_millis(50)),
             )
             .map_err(|e| anyhow::anyhow!("waiting for the start request: {e:?}"))?;
         if stop {
@@ -84,6 +88,26 @@ fn wait_for_start(
                 "no start request within {:.1} s (pipeline.startup_timeout): the supervisor did not see every process connect",
                 timeout.as_secs_f64()
             );
+        }
+    }
+}
+
+/// Begin tick `k` on time: an absolute sleep, which wakes late by the timer
+/// slack plus the wake-up cost, and with `hybrid` or `spin` a poll of the
+/// clock over the last `prewake` before the tick.
+fn start_tick(policy: &WaitPolicy, scheduled: u64) {
+    match policy.strategy {
+        WaitStrategy::Event => sleep_until_ns(scheduled),
+        WaitStrategy::Hybrid => {
+            sleep_until_ns(scheduled.saturating_sub(policy.prewake_ns));
+            while monotonic_ns() < scheduled {
+                std::hint::spin_loop();
+            }
+        }
+        WaitStrategy::Spin => {
+            while monotonic_ns() < scheduled {
+                std::hint::spin_loop();
+            }
         }
     }
 }
@@ -119,6 +143,8 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
         mode: p.mode.as_str().to_string(),
         ..PlantReport::default()
     };
+    report.process.apply_realtime(scenario);
+    let policy = WaitPolicy::for_role(scenario, ROLE);
     if !wait_for_start(&control, Duration::from_secs_f64(p.startup_timeout))? {
         report.process.close(started, "stopped before start");
         return Ok(report);
@@ -140,7 +166,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
     for k in 0..steps {
         let scheduled = t0 + k * ts_ns;
         if p.mode == ClockMode::Realtime {
-            sleep_until_ns(scheduled);
+            start_tick(&policy, scheduled);
             lateness.saturating_record(monotonic_ns().saturating_sub(scheduled));
         }
         let mut stop = false;
@@ -181,13 +207,16 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
                     report.late_commands += 1;
                 }
             }
-            let now = monotonic_ns();
-            if now >= due {
+            if monotonic_ns() >= due {
                 break;
             }
-            if ipc::wait(&waitset, Duration::from_nanos(due - now), || {
-                commands.drain()
-            })? == Wake::TerminationRequested
+            if policy.wait(
+                &waitset,
+                || commands.has_samples(),
+                || commands.drain(),
+                None,
+                due,
+            )? == Wake::TerminationRequested
             {
                 terminated = true;
                 break;

@@ -372,8 +372,9 @@ impl Default for PipelineConfig {
     }
 }
 
-/// The command line of each role. Absent roles run the project's own
-/// process; a real actuator replaces `plant` by naming its executable.
+/// Per-role settings: the command line (absent: the project's own process; a
+/// real actuator replaces `plant` by naming its executable), how the process
+/// waits for its input, and the real-time options it applies to itself.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessesConfig {
@@ -387,11 +388,93 @@ pub struct ProcessesConfig {
     pub logger: Option<ProcessConfig>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+impl ProcessesConfig {
+    pub fn get(&self, role: &str) -> Option<&ProcessConfig> {
+        match role {
+            "plant" => self.plant.as_ref(),
+            "estimator" => self.estimator.as_ref(),
+            "controller" => self.controller.as_ref(),
+            "logger" => self.logger.as_ref(),
+            _ => None,
+        }
+    }
+}
+
+/// How a process waits for its next input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WaitStrategy {
+    /// Block on the input's event (a wake-up costs a context switch).
+    Event,
+    /// Poll without sleeping: lowest latency, one core per process.
+    Spin,
+    /// Sleep on an absolute deadline until `prewake_us` before the input is
+    /// due, poll for at most `spin_us`, then block on the event.
+    Hybrid,
+}
+
+impl WaitStrategy {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            WaitStrategy::Event => "event",
+            WaitStrategy::Spin => "spin",
+            WaitStrategy::Hybrid => "hybrid",
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessConfig {
     /// Program and arguments; the supervisor appends the node arguments.
-    pub command: Vec<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub command: Option<Vec<String>>,
+    /// Default: `hybrid` in real time, `event` in lockstep.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wait: Option<WaitStrategy>,
+    /// Hybrid: wake this long before the input is due (µs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prewake_us: Option<f64>,
+    /// Hybrid: poll at most this long before blocking (µs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spin_us: Option<f64>,
+    /// CPU affinity: the CPUs this process may run on.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub cpus: Vec<usize>,
+    /// SCHED_FIFO priority 1..=99 (needs CAP_SYS_NICE).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fifo_priority: Option<u8>,
+    /// Lock all pages in memory (`mlockall`).
+    #[serde(default)]
+    pub mlockall: bool,
+    /// `PR_SET_TIMERSLACK` in ns (the default of a normal task is 50 000).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timer_slack_ns: Option<u64>,
+}
+
+/// Hybrid defaults.
+pub const DEFAULT_PREWAKE_US: f64 = 60.0;
+pub const DEFAULT_SPIN_US: f64 = 250.0;
+
+impl Scenario {
+    /// Whether the plant is the project's simulated beam (which publishes truth).
+    pub fn simulated_plant(&self) -> bool {
+        self.processes
+            .plant
+            .as_ref()
+            .is_none_or(|p| p.command.is_none())
+    }
+
+    /// The wait strategy of a role.
+    pub fn wait_strategy(&self, role: &str) -> WaitStrategy {
+        self.processes
+            .get(role)
+            .and_then(|p| p.wait)
+            .unwrap_or(match self.pipeline.mode {
+                ClockMode::Realtime => WaitStrategy::Hybrid,
+                ClockMode::Lockstep => WaitStrategy::Event,
+            })
+    }
 }
 
 /// One broken rule, naming the key it concerns.
@@ -522,11 +605,41 @@ impl Scenario {
             ("logger", &self.processes.logger),
         ];
         for (role, process) in roles {
-            if let Some(p) = process {
-                if p.command.first().is_none_or(|c| c.trim().is_empty()) {
+            let Some(p) = process else { continue };
+            if let Some(cmd) = &p.command {
+                if cmd.first().is_none_or(|c| c.trim().is_empty()) {
                     v.problem(
                         &format!("processes.{role}.command"),
                         "must name a program as its first element",
+                    );
+                }
+            }
+            for (key, value) in [("prewake_us", p.prewake_us), ("spin_us", p.spin_us)] {
+                if let Some(x) = value {
+                    if v.non_negative(&format!("processes.{role}.{key}"), x)
+                        && x * 1e-6 > self.timing.ts
+                    {
+                        v.problem(
+                            &format!("processes.{role}.{key}"),
+                            "must not exceed one period timing.ts",
+                        );
+                    }
+                }
+            }
+            if let Some(prio) = p.fifo_priority {
+                if !(1..=99).contains(&prio) {
+                    v.problem(
+                        &format!("processes.{role}.fifo_priority"),
+                        &format!("must be between 1 and 99 (got {prio})"),
+                    );
+                }
+            }
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            for &cpu in &p.cpus {
+                if cpu >= cores {
+                    v.problem(
+                        &format!("processes.{role}.cpus"),
+                        &format!("CPU {cpu} does not exist (this machine has {cores})"),
                     );
                 }
             }

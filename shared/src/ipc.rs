@@ -264,6 +264,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         }
     }
 
+    /// Whether a sample is waiting, without taking it.
+    #[inline]
+    pub fn has_samples(&self) -> bool {
+        self.subscriber.has_samples().unwrap_or(false)
+    }
+
     pub fn listener(&self) -> &Listener<Ipc> {
         &self.listener
     }

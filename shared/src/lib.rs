@@ -12,7 +12,9 @@ pub mod math;
 pub mod model;
 pub mod node;
 pub mod record;
+pub mod rt;
 pub mod samples;
+pub mod wait;
 
 pub use config::{ConfigError, Problem, Scenario};
 pub use digest::TrajectoryDigest;

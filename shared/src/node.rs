@@ -13,6 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::clock::{cpu_time_s, monotonic_ns};
 use crate::ipc::{self, Inlet, Ipc, Outlet, Wake};
+use crate::rt::RtReport;
+use crate::wait::WaitPolicy;
 use crate::{ConfigError, Scenario};
 
 /// The arguments the supervisor passes to every process.
@@ -118,6 +120,15 @@ pub struct ProcessReport {
     /// What the stage corrected or regularised, by name.
     #[serde(default)]
     pub counters: std::collections::BTreeMap<String, u64>,
+    /// The wait strategy in force.
+    #[serde(default)]
+    pub wait: String,
+    /// The real-time options asked for and in force.
+    #[serde(default)]
+    pub realtime: RtReport,
+    /// Peak resident set (VmHWM), KiB, shared memory mappings included.
+    #[serde(default)]
+    pub peak_rss_kib: Option<u64>,
 }
 
 impl ProcessReport {
@@ -136,6 +147,20 @@ impl ProcessReport {
         self.cpu_system_s = system;
         self.wall_s = (monotonic_ns().saturating_sub(started_ns)) as f64 * 1e-9;
         self.ended_by = ended_by.to_string();
+        self.peak_rss_kib = crate::rt::peak_rss_kib();
+    }
+
+    /// Apply the role's real-time options, say once what was refused, and
+    /// record what is in force.
+    pub fn apply_realtime(&mut self, scenario: &Scenario) {
+        self.realtime = crate::rt::apply(scenario.processes.get(&self.role));
+        for refused in self.realtime.refused() {
+            eprintln!(
+                "{}: real-time option processes.{}.{refused}; continuing without it",
+                self.role, self.role
+            );
+        }
+        self.wait = scenario.wait_strategy(&self.role).as_str().to_string();
     }
 }
 
@@ -159,6 +184,8 @@ pub fn write_report<R: Serialize>(run_dir: &Path, role: &str, report: &R) -> any
 pub trait Sequenced {
     fn seq(&self) -> u64;
     fn is_end(&self) -> bool;
+    /// CLOCK_MONOTONIC when the producer published it.
+    fn stamp_ns(&self) -> u64;
 }
 
 /// The loop of a stage that maps each sample of `input` to one of `output`
@@ -178,6 +205,11 @@ where
     O: std::fmt::Debug + ZeroCopySend + Copy + 'static,
 {
     let started = monotonic_ns();
+    let mut report = ProcessReport::new(role);
+    report.apply_realtime(scenario);
+    let policy = WaitPolicy::for_role(scenario, role);
+    let realtime = scenario.pipeline.mode == crate::config::ClockMode::Realtime;
+    let ts_ns = (scenario.timing.ts * 1e9).round() as u64;
     let node = ipc::node(role)?;
     let delivery = ipc::Delivery::for_mode(scenario.pipeline.mode);
     let inlet = Inlet::<I>::open(&node, &args.prefix, topics.0, delivery)?;
@@ -185,13 +217,13 @@ where
     let waitset = ipc::waitset()?;
     let _guard = ipc::attach(&waitset, inlet.listener())?;
 
-    let mut report = ProcessReport::new(role);
     let mut handling = ns_histogram();
     let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
     let input_timeout = Duration::from_secs_f64(scenario.pipeline.input_timeout);
     let mut last_input = monotonic_ns();
     let mut seen_any = false;
     let mut expected: u64 = 0;
+    let mut next_due: Option<u64> = None;
     loop {
         let patience = if seen_any {
             input_timeout
@@ -206,7 +238,15 @@ where
                 idle.as_secs_f64()
             );
         }
-        if ipc::wait(&waitset, patience - idle, || inlet.drain())? == Wake::TerminationRequested {
+        let deadline = monotonic_ns() + (patience - idle).as_nanos() as u64;
+        let wake = policy.wait(
+            &waitset,
+            || inlet.has_samples(),
+            || inlet.drain(),
+            next_due,
+            deadline,
+        )?;
+        if wake == Wake::TerminationRequested {
             report.handling_us = Percentiles::of(&handling);
             report.close(started, "terminated");
             return Ok(report);
@@ -227,6 +267,11 @@ where
                 continue;
             }
             expected = sample.seq() + 1;
+            if realtime {
+                // The producer runs on the plant's schedule: the next sample
+                // follows this one by one period.
+                next_due = Some(sample.stamp_ns() + ts_ns);
+            }
             let out = step(&sample);
             outlet.send(out)?;
             handling.saturating_record(monotonic_ns().saturating_sub(taken));
@@ -239,6 +284,9 @@ impl Sequenced for crate::samples::Measurement {
     fn seq(&self) -> u64 {
         self.seq
     }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
+    }
     fn is_end(&self) -> bool {
         self.flags & crate::samples::FLAG_END != 0
     }
@@ -247,6 +295,9 @@ impl Sequenced for crate::samples::Measurement {
 impl Sequenced for crate::samples::Estimate {
     fn seq(&self) -> u64 {
         self.seq
+    }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
     }
     fn is_end(&self) -> bool {
         self.flags & crate::samples::FLAG_END != 0
@@ -257,6 +308,9 @@ impl Sequenced for crate::samples::Command {
     fn seq(&self) -> u64 {
         self.seq
     }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
+    }
     fn is_end(&self) -> bool {
         self.flags & crate::samples::FLAG_END != 0
     }
@@ -265,6 +319,9 @@ impl Sequenced for crate::samples::Command {
 impl Sequenced for crate::samples::PlantTruth {
     fn seq(&self) -> u64 {
         self.seq
+    }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
     }
     fn is_end(&self) -> bool {
         self.flags & crate::samples::FLAG_END != 0

@@ -3,7 +3,9 @@
 //! scenarios, and the run summary.
 
 pub mod inproc;
+pub mod node_dispatch;
 pub mod pipeline;
+pub mod report;
 pub mod scenarios;
 pub mod summary;
 

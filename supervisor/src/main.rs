@@ -9,8 +9,9 @@ use serde_json::json;
 
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::{ConfigError, Scenario};
+use nbeam_supervisor::node_dispatch::{self, NodeRole};
 use nbeam_supervisor::scenarios::{self, TABLE2};
-use nbeam_supervisor::{inproc, pipeline, summary};
+use nbeam_supervisor::{inproc, pipeline, report, summary};
 
 /// Prescribed-time vibration control of a nanobeam: run the multi-process
 /// pipeline, simulate in-process, compare with the paper.
@@ -40,6 +41,34 @@ enum Command {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Do not write the figures and index.html into the run directory.
+        #[arg(long)]
+        no_report: bool,
+    },
+    /// Check a scenario without running the loop: validate it, start only its
+    /// plant (or actuator) and compare the sample types it offers with the ABI.
+    Check {
+        /// Scenario TOML file (default: the embedded 7.3 adaptive scenario).
+        config: Option<PathBuf>,
+        /// Parent directory of the check's run directory (the plant's log).
+        #[arg(long, default_value = "runs")]
+        out: PathBuf,
+    },
+    /// Regenerate a run directory's figures (RUN_DIR/figures/) and RUN_DIR/index.html.
+    Report {
+        /// A run directory, as `supervisor run` prints it.
+        run_dir: PathBuf,
+    },
+    /// Export a run's run.mcap to other formats.
+    Export {
+        /// A run directory, as `supervisor run` prints it.
+        run_dir: PathBuf,
+        /// Write the per-topic CSVs and trajectory.csv, as the logger does.
+        #[arg(long, required = true)]
+        csv: bool,
+        /// Output directory (default RUN_DIR/export).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
     /// Run one pipeline process (the supervisor starts these itself).
     #[command(hide = true)]
@@ -59,6 +88,9 @@ enum Command {
         /// Also write the trajectory, one row per control period, to this CSV file.
         #[arg(long, value_name = "FILE")]
         csv: Option<PathBuf>,
+        /// Also write trajectory.csv, scenario.toml, summary.json, the figures and index.html into DIR.
+        #[arg(long, value_name = "DIR")]
+        report: Option<PathBuf>,
     },
     /// Run the paper's four scenarios and print Table 2 beside the paper's numbers.
     Table2 {
@@ -77,14 +109,6 @@ enum Mode {
     Lockstep,
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum NodeRole {
-    Plant,
-    Estimator,
-    Controller,
-    Logger,
-}
-
 /// Exit status for a configuration error.
 const EXIT_CONFIG: u8 = 2;
 /// Exit status for any other failure.
@@ -97,32 +121,89 @@ fn load(config: Option<&PathBuf>) -> Result<Scenario, ConfigError> {
     }
 }
 
-fn simulate(config: Option<PathBuf>, json_out: bool, csv: Option<PathBuf>) -> anyhow::Result<()> {
+fn simulate(
+    config: Option<PathBuf>,
+    json_out: bool,
+    csv: Option<PathBuf>,
+    report_dir: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use nbeam_logger::csv::RecordWriter;
     let scenario = load(config.as_ref())?;
-    let outcome = match csv {
-        None => inproc::run(&scenario).context("building the closed loop")?,
-        Some(path) => {
-            let mut writer = nbeam_logger::csv::RecordWriter::create(&path)
-                .with_context(|| format!("creating trajectory file {}", path.display()))?;
-            let mut io_error = None;
-            let outcome = inproc::run_with(&scenario, |r| {
-                if io_error.is_none() {
-                    io_error = writer.write(r).err();
-                }
-            })
-            .context("building the closed loop")?;
-            match io_error {
-                Some(e) => Err(e),
-                None => writer.finish(),
+    let mut paths = Vec::new();
+    paths.extend(csv);
+    if let Some(dir) = &report_dir {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        paths.push(dir.join("trajectory.csv"));
+    }
+    let mut writers = Vec::new();
+    for path in &paths {
+        writers.push(
+            RecordWriter::create(path)
+                .with_context(|| format!("creating trajectory file {}", path.display()))?,
+        );
+    }
+    let mut io_error = None;
+    let outcome = inproc::run_with(&scenario, |r| {
+        for (i, w) in writers.iter_mut().enumerate() {
+            if io_error.is_none() {
+                io_error = w.write(r).err().map(|e| (i, e));
             }
-            .with_context(|| format!("writing trajectory file {}", path.display()))?;
-            outcome
         }
-    };
+    })
+    .context("building the closed loop")?;
+    if let Some((i, e)) = io_error {
+        return Err(e).with_context(|| format!("writing trajectory file {}", paths[i].display()));
+    }
+    for (w, path) in writers.into_iter().zip(&paths) {
+        w.finish()
+            .with_context(|| format!("writing trajectory file {}", path.display()))?;
+    }
+    let json = summary::run_json(&scenario, "inproc", &outcome);
     if json_out {
-        println!("{}", summary::run_json(&scenario, "inproc", &outcome));
+        println!("{json}");
     } else {
         print!("{}", summary::run_text(&scenario, "inproc", &outcome));
+    }
+    if let Some(dir) = report_dir {
+        let write = |name: &str, text: String| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+        };
+        write("scenario.toml", scenario.to_toml_string())?;
+        write("summary.json", serde_json::to_string_pretty(&json)?)?;
+        let r = nbeam_supervisor::report::generate(&dir)?;
+        if !json_out {
+            println!("  report {}", r.index.display());
+        }
+    }
+    Ok(())
+}
+
+fn report(run_dir: &std::path::Path) -> anyhow::Result<()> {
+    let r = nbeam_supervisor::report::generate(run_dir)?;
+    for n in &r.notes {
+        eprintln!("supervisor: note: {n}");
+    }
+    for f in &r.figures {
+        println!(
+            "{}",
+            run_dir.join(report::FIGURES_DIR).join(&f.file).display()
+        );
+    }
+    println!("{}", r.index.display());
+    Ok(())
+}
+
+fn export(run_dir: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<()> {
+    let e = report::export::export_csv(run_dir, out)?;
+    if let Some(why) = &e.truncated {
+        eprintln!(
+            "supervisor: note: {}: {why}",
+            run_dir.join("run.mcap").display()
+        );
+    }
+    for (path, rows) in &e.files {
+        println!("{} ({rows} rows)", path.display());
     }
     Ok(())
 }
@@ -257,6 +338,7 @@ fn run(
     duration: Option<f64>,
     out: PathBuf,
     json_out: bool,
+    report: bool,
 ) -> anyhow::Result<u8> {
     use std::io::IsTerminal;
     let scenario = load(config.as_ref())?;
@@ -275,26 +357,32 @@ fn run(
     } else {
         print!("{}", pipeline::summary::text(&outcome));
     }
+    if let (true, Some(dir)) = (report, outcome.summary["run_dir"].as_str()) {
+        // The run is recorded whether or not its figures can be drawn, so a
+        // failed report is a warning, not the run's exit status.
+        match nbeam_supervisor::report::generate(std::path::Path::new(dir)) {
+            Ok(r) if !json_out => println!("  report {}", r.index.display()),
+            Ok(_) => {}
+            Err(e) => eprintln!(
+                "supervisor: warning: no report: {e}; retry with `supervisor report {dir}`"
+            ),
+        }
+    }
     Ok(outcome.exit_code())
 }
 
-fn node(role: NodeRole, args: &nbeam_shared::node::NodeArgs) -> ExitCode {
-    let (name, result) = match role {
-        NodeRole::Plant => (nbeam_plant::process::ROLE, nbeam_plant::process::run(args)),
-        NodeRole::Estimator => (
-            nbeam_estimator::process::ROLE,
-            nbeam_estimator::process::run(args),
-        ),
-        NodeRole::Controller => (
-            nbeam_controller::process::ROLE,
-            nbeam_controller::process::run(args),
-        ),
-        NodeRole::Logger => (
-            nbeam_logger::process::ROLE,
-            nbeam_logger::process::run(args),
-        ),
+fn check(config: Option<PathBuf>, out: PathBuf) -> anyhow::Result<()> {
+    let scenario = load(config.as_ref())?;
+    let options = pipeline::RunOptions {
+        mode: None,
+        duration: None,
+        out,
+        progress: false,
     };
-    nbeam_shared::node::exit_with(name, result)
+    for line in pipeline::check(&scenario, &options)? {
+        println!("ok  {line}");
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -305,20 +393,30 @@ fn main() -> ExitCode {
         duration: None,
         out: PathBuf::from("runs"),
         json: false,
+        no_report: false,
     });
     let result = match command {
-        Command::Node { role, args } => return node(role, &args),
+        Command::Node { role, args } => return node_dispatch::run_role(role, &args),
         Command::Run {
             config,
             mode,
             duration,
             out,
             json,
-        } => match run(config, mode, duration, out, json) {
+            no_report,
+        } => match run(config, mode, duration, out, json, !no_report) {
             Ok(code) => return ExitCode::from(code),
             Err(e) => Err(e),
         },
-        Command::Simulate { config, json, csv } => simulate(config, json, csv),
+        Command::Simulate {
+            config,
+            json,
+            csv,
+            report,
+        } => simulate(config, json, csv, report),
+        Command::Check { config, out } => check(config, out),
+        Command::Report { run_dir } => report(&run_dir),
+        Command::Export { run_dir, out, .. } => export(&run_dir, out.as_deref()),
         Command::Table2 { json, seeds } => table2(json, seeds),
     };
     match result {

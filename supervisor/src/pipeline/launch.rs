@@ -20,8 +20,10 @@ pub enum Role {
     Plant,
 }
 
-/// Start order: consumers first, the clock last.
-pub const ROLES: [Role; 4] = [Role::Logger, Role::Controller, Role::Estimator, Role::Plant];
+/// Start order: the plant first, so that the services it publishes and
+/// subscribes to carry its own layouts and can be checked before anything
+/// else opens them; it waits for the start request, so nothing is lost.
+pub const ROLES: [Role; 4] = [Role::Plant, Role::Logger, Role::Controller, Role::Estimator];
 
 impl Role {
     pub fn as_str(&self) -> &'static str {
@@ -45,14 +47,12 @@ pub struct Process {
 /// The command line of a role: from `[processes.<role>]`, or this very
 /// executable's hidden `node <role>` subcommand.
 pub fn command_line(scenario: &Scenario, role: Role) -> anyhow::Result<Vec<String>> {
-    let configured = match role {
-        Role::Plant => &scenario.processes.plant,
-        Role::Estimator => &scenario.processes.estimator,
-        Role::Controller => &scenario.processes.controller,
-        Role::Logger => &scenario.processes.logger,
-    };
-    match configured {
-        Some(p) => Ok(p.command.clone()),
+    match scenario
+        .processes
+        .get(role.as_str())
+        .and_then(|p| p.command.as_ref())
+    {
+        Some(command) => Ok(command.clone()),
         None => {
             let exe = std::env::current_exe().context("locating the supervisor executable")?;
             Ok(vec![

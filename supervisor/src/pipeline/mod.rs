@@ -6,6 +6,7 @@
 //! the children until the run ends or one fails, and `finish` gathers the
 //! reports the processes leave in the run directory.
 
+pub mod compat;
 pub mod launch;
 pub mod run_dir;
 pub mod summary;
@@ -107,6 +108,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
     let node = ipc::node("supervisor")?;
 
     let started = Instant::now();
+    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
     let mut processes = Vec::new();
     for role in ROLES {
         match launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir) {
@@ -116,8 +118,21 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
                 return Err(e);
             }
         }
+        if role == Role::Plant {
+            // The plant creates its services first, with its own layouts.
+            let plant = processes.last_mut().expect("just pushed");
+            if let Err(e) = compat::check_plant(&prefix, plant, startup) {
+                watch::kill_all(&mut processes);
+                clean_dead_nodes();
+                return Err(e).with_context(|| {
+                    format!(
+                        "checking the plant's sample types (run directory {})",
+                        run_dir.display()
+                    )
+                });
+            }
+        }
     }
-    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
     let delivery = ipc::Delivery::for_mode(resolved.pipeline.mode);
     if let Err(e) = launch::handshake(&node, &prefix, delivery, &mut processes, startup, &|| {
         node.wait(Duration::ZERO).is_err()
@@ -158,4 +173,47 @@ impl PipelineOutcome {
             watch::Ending::Completed => exit::OK,
         }
     }
+}
+
+/// `supervisor check`: validate the scenario, start only the plant, check its
+/// sample types against the ABI, stop it. Returns a line per check passed.
+pub fn check(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Vec<String>> {
+    let resolved = resolve(scenario, options);
+    let problems = resolved.validate();
+    if !problems.is_empty() {
+        return Err(nbeam_shared::ConfigError::Invalid {
+            origin: "command-line overrides".to_string(),
+            problems,
+        }
+        .into());
+    }
+    ipc::quiet_logging();
+    let mut passed = vec![format!("scenario {} is valid", resolved.name)];
+    let run_dir = run_dir::create(&options.out, &format!("{}-check", resolved.name))?;
+    let scenario_path = run_dir.join("scenario.toml");
+    std::fs::write(&scenario_path, resolved.to_toml_string())
+        .with_context(|| format!("writing {}", scenario_path.display()))?;
+    let prefix = run_dir::unique_prefix(&resolved.name);
+    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
+    let mut plant = vec![launch::spawn(
+        &resolved,
+        Role::Plant,
+        &scenario_path,
+        &prefix,
+        &run_dir,
+    )?];
+    let result = compat::check_plant(&prefix, &mut plant[0], startup);
+    watch::kill_all(&mut plant);
+    clean_dead_nodes();
+    result.with_context(|| {
+        format!(
+            "checking the plant's sample types (run directory {})",
+            run_dir.display()
+        )
+    })?;
+    passed.push(format!(
+        "the plant ({}) offers nbeam::Measurement and nbeam::Command with the ABI's layouts",
+        plant[0].program
+    ));
+    Ok(passed)
 }

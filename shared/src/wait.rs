@@ -1,0 +1,105 @@
+//! How a process waits for its next input: block on the event, poll, or —
+//! since the schedule is known (tick k at t0 + k Ts) — sleep on an absolute
+//! deadline until shortly before the input is due, poll for a bounded
+//! window, then fall back to blocking.
+
+use std::time::Duration;
+
+use iceoryx2::prelude::WaitSet;
+use iceoryx2_bb_posix::signal::SignalHandler;
+
+use crate::clock::{monotonic_ns, sleep_until_ns};
+use crate::config::{Scenario, WaitStrategy, DEFAULT_PREWAKE_US, DEFAULT_SPIN_US};
+use crate::ipc::{self, Ipc, IpcError, Wake};
+
+/// Polls between checks for SIGTERM/SIGINT while spinning.
+const SPINS_PER_SIGNAL_CHECK: u32 = 1 << 12;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WaitPolicy {
+    pub strategy: WaitStrategy,
+    pub prewake_ns: u64,
+    pub spin_ns: u64,
+}
+
+impl WaitPolicy {
+    pub fn for_role(scenario: &Scenario, role: &str) -> WaitPolicy {
+        let cfg = scenario.processes.get(role);
+        let us = |v: Option<f64>, d: f64| (v.unwrap_or(d) * 1000.0) as u64;
+        WaitPolicy {
+            strategy: scenario.wait_strategy(role),
+            prewake_ns: us(cfg.and_then(|c| c.prewake_us), DEFAULT_PREWAKE_US),
+            spin_ns: us(cfg.and_then(|c| c.spin_us), DEFAULT_SPIN_US),
+        }
+    }
+
+    pub fn event() -> WaitPolicy {
+        WaitPolicy {
+            strategy: WaitStrategy::Event,
+            prewake_ns: 0,
+            spin_ns: 0,
+        }
+    }
+
+    /// Wait until `ready()` holds or `deadline_ns` passes. `expected_ns` is
+    /// when the input is due, if the schedule says. `drain` consumes the
+    /// input's pending events. Returns `TerminationRequested` on SIGTERM or
+    /// SIGINT.
+    pub fn wait(
+        &self,
+        waitset: &WaitSet<Ipc>,
+        mut ready: impl FnMut() -> bool,
+        mut drain: impl FnMut(),
+        expected_ns: Option<u64>,
+        deadline_ns: u64,
+    ) -> Result<Wake, IpcError> {
+        match self.strategy {
+            WaitStrategy::Event => {
+                if ready() {
+                    return Ok(Wake::Checked);
+                }
+                ipc::wait(waitset, until(deadline_ns), drain)
+            }
+            WaitStrategy::Spin => Ok(spin(&mut ready, &mut drain, deadline_ns)),
+            WaitStrategy::Hybrid => {
+                if let Some(due) = expected_ns {
+                    let wake = due.saturating_sub(self.prewake_ns);
+                    if wake > monotonic_ns() && wake < deadline_ns && !ready() {
+                        sleep_until_ns(wake);
+                    }
+                }
+                let window = (monotonic_ns() + self.spin_ns).min(deadline_ns);
+                if spin(&mut ready, &mut drain, window) == Wake::TerminationRequested {
+                    return Ok(Wake::TerminationRequested);
+                }
+                if ready() || monotonic_ns() >= deadline_ns {
+                    return Ok(Wake::Checked);
+                }
+                ipc::wait(waitset, until(deadline_ns), drain)
+            }
+        }
+    }
+}
+
+fn until(deadline_ns: u64) -> Duration {
+    Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()))
+}
+
+fn spin(ready: &mut impl FnMut() -> bool, drain: &mut impl FnMut(), until_ns: u64) -> Wake {
+    let mut n: u32 = 0;
+    loop {
+        if ready() {
+            // The sender notified as well; consume it so a later block waits.
+            drain();
+            return Wake::Checked;
+        }
+        if monotonic_ns() >= until_ns {
+            return Wake::Checked;
+        }
+        n = n.wrapping_add(1);
+        if n % SPINS_PER_SIGNAL_CHECK == 0 && SignalHandler::termination_requested() {
+            return Wake::TerminationRequested;
+        }
+        std::hint::spin_loop();
+    }
+}

@@ -1,0 +1,67 @@
+//! Running one pipeline role from any executable that launches pipelines.
+//!
+//! The supervisor starts the roles as `<its own executable> node <role> ...`,
+//! so every binary that calls [`crate::pipeline::run`] (the supervisor, the
+//! tuner, the benchmarks) must answer that subcommand first thing in `main`.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use nbeam_shared::node::{exit_with, NodeArgs};
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum NodeRole {
+    Plant,
+    Estimator,
+    Controller,
+    Logger,
+}
+
+#[derive(Parser)]
+#[command(name = "node")]
+struct NodeCommand {
+    #[arg(value_enum)]
+    role: NodeRole,
+    #[command(flatten)]
+    args: NodeArgs,
+}
+
+/// Run `role` as a pipeline process and return its exit status.
+pub fn run_role(role: NodeRole, args: &NodeArgs) -> ExitCode {
+    let (name, result) = match role {
+        NodeRole::Plant => (nbeam_plant::process::ROLE, nbeam_plant::process::run(args)),
+        NodeRole::Estimator => (
+            nbeam_estimator::process::ROLE,
+            nbeam_estimator::process::run(args),
+        ),
+        NodeRole::Controller => (
+            nbeam_controller::process::ROLE,
+            nbeam_controller::process::run(args),
+        ),
+        NodeRole::Logger => (
+            nbeam_logger::process::ROLE,
+            nbeam_logger::process::run(args),
+        ),
+    };
+    exit_with(name, result)
+}
+
+/// If this process was started as `<exe> node <role> ...`, run the role and
+/// return its exit status; otherwise `None`.
+pub fn dispatch_from_env() -> Option<ExitCode> {
+    let mut argv = std::env::args_os();
+    let exe = argv.next()?;
+    let first = argv.next()?;
+    if first != "node" {
+        return None;
+    }
+    let cmd = match NodeCommand::try_parse_from(std::iter::once(exe).chain(argv)) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return Some(ExitCode::from(2));
+        }
+    };
+    Some(run_role(cmd.role, &cmd.args))
+}

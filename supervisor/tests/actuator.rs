@@ -1,0 +1,234 @@
+//! The plant swapped for the foreign-language example actuator
+//! (examples/python_actuator/actuator.py over the iceoryx2 Python package).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{alive, exclusive, json_of, Scratch};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
+}
+
+/// The interpreter with the iceoryx2 package: `NBEAM_PYTHON`, the `.venv`
+/// that `.ci/run` makes, or `python3`. `None` only when no Python exists.
+fn python() -> Option<String> {
+    let venv = workspace().join(".venv/bin/python");
+    let candidates = [
+        std::env::var("NBEAM_PYTHON").ok(),
+        venv.is_file().then(|| venv.display().to_string()),
+        Some("python3".to_string()),
+    ];
+    let found = candidates.into_iter().flatten().find(|p| {
+        Command::new(p)
+            .arg("--version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    })?;
+    let import = Command::new(&found)
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .expect("python runs");
+    assert!(
+        import.status.success(),
+        "{found} lacks the iceoryx2 package: run .ci/run, or `{found} -m pip install iceoryx2==0.10.0` ({})",
+        String::from_utf8_lossy(&import.stderr)
+    );
+    Some(found)
+}
+
+fn run(python: &str, config: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .arg("run")
+        .arg(config)
+        .args(args)
+        .env("NBEAM_PYTHON", python)
+        .current_dir(workspace())
+        .output()
+        .expect("supervisor runs")
+}
+
+fn with_plant_args(extra: &str, dir: &Path) -> PathBuf {
+    let text =
+        std::fs::read_to_string(workspace().join("configs/python-actuator.toml")).expect("config");
+    let text = text.replace(
+        "actuator.py \\\"$@\\\"",
+        &format!("actuator.py {extra} \\\"$@\\\""),
+    );
+    let path = dir.join("actuator.toml");
+    std::fs::write(&path, text).expect("write config");
+    path
+}
+
+#[test]
+fn the_python_actuator_closes_the_loop_in_lockstep_and_in_real_time() {
+    let Some(py) = python() else {
+        eprintln!("skipped: no Python interpreter on this machine");
+        return;
+    };
+    let _machine = exclusive();
+    let scratch = Scratch::new("actuator");
+    let config = workspace().join("configs/python-actuator.toml");
+    for mode in ["lockstep", "realtime"] {
+        let out = run(
+            &py,
+            &config,
+            &[
+                "--mode",
+                mode,
+                "--json",
+                "--no-report",
+                "--out",
+                scratch.path(),
+            ],
+        );
+        let s = json_of(&out);
+        assert_eq!(out.status.code(), Some(0), "{mode}: {s:#}");
+        assert_eq!(s["pipeline"]["samples_lost"], 0, "{mode}");
+        // No truth from a foreign plant: metrics judge the measured output.
+        assert_eq!(s["pipeline"]["topics"]["truth"]["received"], 0, "{mode}");
+        let band = s["metrics"]["settling_band"].as_f64().expect("band");
+        let x1 = s["final"]["x1"].as_f64().expect("final x1");
+        assert!(
+            x1.abs() <= band,
+            "{mode}: |x1| = {x1} at the end, band {band}"
+        );
+        assert!(
+            s["metrics"]["settling_time"].is_number(),
+            "{mode}: never settled"
+        );
+        // The applied command comes from the actuator's own report (the next
+        // measurement's u_applied), so its norms exist without a truth topic.
+        let u_inf = s["metrics"]["u_inf"].as_f64().expect("u_inf is a number");
+        assert!(u_inf > 0.0 && u_inf.is_finite(), "{mode}: u_inf {u_inf}");
+        let pids: Vec<u32> = s["processes"]
+            .as_object()
+            .expect("processes")
+            .values()
+            .filter_map(|p| p["pid"].as_u64().map(|p| p as u32))
+            .collect();
+        assert!(alive(&pids).is_empty());
+    }
+}
+
+#[test]
+fn a_mismatched_sample_type_is_named_before_the_loop_starts() {
+    let Some(py) = python() else {
+        eprintln!("skipped: no Python interpreter on this machine");
+        return;
+    };
+    let _machine = exclusive();
+    let scratch = Scratch::new("actuator-wrong");
+    let config = with_plant_args("--wrong-layout", &scratch.0);
+    let started = Instant::now();
+    let out = run(
+        &py,
+        &config,
+        &["--mode", "lockstep", "--no-report", "--out", scratch.path()],
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{err}");
+    assert!(err.contains("/measurement"), "{err}");
+    assert!(
+        err.contains("nbeam::Measurement (64 bytes, alignment 8)"),
+        "{err}"
+    );
+    assert!(err.contains("(8 bytes, alignment 4)"), "{err}");
+    assert!(
+        started.elapsed() < Duration::from_secs(15),
+        "took {:?}",
+        started.elapsed()
+    );
+    // Nothing of the run is left running.
+    let stragglers = Command::new("pgrep")
+        .args(["-f", scratch.path()])
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default();
+    assert!(stragglers.is_empty(), "left running: {stragglers}");
+}
+
+/// Pids of the children of `parent` whose command line contains `needle`.
+fn children_matching(parent: u32, needle: &str) -> Vec<u32> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        let ppid = stat
+            .rsplit(')')
+            .next()
+            .and_then(|rest| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        let cmdline = std::fs::read_to_string(format!("/proc/{pid}/cmdline"))
+            .unwrap_or_default()
+            .replace('\0', " ");
+        if ppid == Some(parent) && cmdline.contains(needle) {
+            found.push(pid);
+        }
+    }
+    found
+}
+
+#[test]
+fn when_commands_stop_the_actuator_applies_the_safe_command() {
+    let Some(py) = python() else {
+        eprintln!("skipped: no Python interpreter on this machine");
+        return;
+    };
+    let _machine = exclusive();
+    let scratch = Scratch::new("actuator-stall");
+    let config = workspace().join("configs/python-actuator.toml");
+    let child = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .arg("run")
+        .arg(&config)
+        .args([
+            "--duration",
+            "3",
+            "--json",
+            "--no-report",
+            "--out",
+            scratch.path(),
+        ])
+        .env("NBEAM_PYTHON", &py)
+        .current_dir(workspace())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn supervisor");
+    // Stall the controller one second into the run.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let controller = loop {
+        if let Some(&pid) = children_matching(child.id(), "node controller").first() {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "no controller process appeared");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: signalling a process this test's supervisor started.
+    unsafe { libc::kill(controller as libc::pid_t, libc::SIGSTOP) };
+    let out = child.wait_with_output().expect("supervisor ends");
+    let s = json_of(&out);
+    let p = &s["pipeline"];
+    let safe = p["safe_command_periods"].as_u64().expect("safe periods");
+    let misses = p["deadline_misses"].as_u64().expect("misses");
+    // About 1.5 s of the 3 s ran without commands; the watchdog holds the
+    // last command for 10 periods, then applies the safe command.
+    assert!(
+        safe >= 1000,
+        "safe-command periods {safe}, misses {misses}: {p:#}"
+    );
+    assert!(misses >= safe + 9, "misses {misses} < safe {safe} + 9");
+    // The stalled controller never forwarded the end marker: the run is a failure.
+    assert_ne!(out.status.code(), Some(0));
+}
