@@ -1,0 +1,285 @@
+//! The `tuner` binary: outputs, exit statuses, Ctrl-C, and pipeline trials
+//! that cost exactly what in-process trials cost.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use nbeam_shared::Scenario;
+use serde_json::Value;
+
+const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
+
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(tag: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("nbeam-tuner-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("scratch dir");
+        Scratch(dir)
+    }
+
+    fn file(&self, name: &str, text: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn tuner(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tuner"))
+        .args(args)
+        .output()
+        .expect("tuner runs")
+}
+
+fn json_of(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON object ({e}); status {:?}; stderr {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn out_dir(summary: &Value) -> PathBuf {
+    PathBuf::from(summary["out_dir"].as_str().expect("out_dir"))
+}
+
+fn history(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("history.csv"))
+        .expect("history.csv")
+        .lines()
+        .map(String::from)
+        .collect()
+}
+
+#[test]
+fn the_default_run_writes_history_best_and_summary() {
+    let scratch = Scratch::new("default");
+    let out = scratch.0.to_str().expect("utf-8");
+    let run = tuner(&[
+        "--particles",
+        "3",
+        "--generations",
+        "2",
+        "--seed",
+        "5",
+        "--json",
+        "--out",
+        out,
+    ]);
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s = json_of(&run);
+    assert_eq!(s["config"], "embedded configs/tune-7.1-tsmc.toml");
+    assert_eq!(s["mode"], "inproc");
+    assert_eq!(s["seed"], 5);
+    assert_eq!(s["trials"], 6);
+    assert_eq!(s["stop"], "generations");
+    assert!(s["trials_per_second"].as_f64().expect("rate") > 0.0);
+    let best = s["best"]["cost"].as_f64().expect("best cost");
+    let baseline = s["baseline"]["cost"].as_f64().expect("baseline cost");
+    assert!(
+        best <= baseline,
+        "particle 0 starts at the scenario's gains"
+    );
+    let params = s["best"]["params"].as_object().expect("params");
+    assert!(params.contains_key("observer.k") && params.contains_key("surface.delta"));
+
+    let dir = out_dir(&s);
+    let rows = history(&dir);
+    assert_eq!(rows.len(), 7, "header + 3 x 2 trials");
+    assert!(rows[0].starts_with("generation,particle,"), "{}", rows[0]);
+    assert!(rows[0].ends_with(",cost,status,settling_time,uc_inf,constraint_broken,digest"));
+
+    let text = std::fs::read_to_string(dir.join("best.toml")).expect("best.toml");
+    assert!(!text.contains("[tuning"));
+    let scenario = Scenario::from_toml_str(&text, "best.toml").expect("best.toml parses");
+    assert_eq!(scenario.name, "tsmc");
+    for (name, v) in params {
+        let gain = nbeam_tuner::space::Gain::from_name(name).expect("a gain");
+        assert_eq!(gain.get(&scenario), v.as_f64(), "{name}");
+    }
+    let on_disk: Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("summary.json")).expect("summary.json"),
+    )
+    .expect("json");
+    assert_eq!(on_disk, s);
+}
+
+#[test]
+fn configuration_errors_exit_2_and_name_the_key() {
+    let scratch = Scratch::new("config");
+    let bad = scratch.file(
+        "bad.toml",
+        &format!("{SCENARIO_71}\n[tuning.parameters]\n\"surface.delta\" = [5.0, 1.0]\n"),
+    );
+    let run = tuner(&[
+        bad.to_str().expect("utf-8"),
+        "--out",
+        scratch.0.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(run.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("tuning.parameters.\"surface.delta\""), "{err}");
+    assert!(err.contains("bad.toml"), "{err}");
+
+    let run = tuner(&["/nonexistent/tune.toml"]);
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("/nonexistent/tune.toml"));
+
+    let help = tuner(&["--help"]);
+    let text = String::from_utf8_lossy(&help.stdout);
+    assert!(text.contains("--mode") && !text.contains("node"), "{text}");
+}
+
+#[test]
+fn ctrl_c_stops_after_the_current_generation_and_keeps_the_best() {
+    let scratch = Scratch::new("interrupt");
+    let cfg = scratch.file(
+        "long.toml",
+        &format!(
+            "{SCENARIO_71}\n[tuning]\nparticles = 4\ngenerations = 1000000\n[tuning.parameters]\n\"surface.delta\" = [1.0, 10.0]\n"
+        ),
+    );
+    let child = Command::new(env!("CARGO_BIN_EXE_tuner"))
+        .args([
+            cfg.to_str().expect("utf-8"),
+            "--json",
+            "--out",
+            scratch.0.join("out").to_str().expect("utf-8"),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // Wait until some generations are on disk.
+    let started = Instant::now();
+    loop {
+        let rows = std::fs::read_dir(scratch.0.join("out"))
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| e.ok())
+            .map(|e| std::fs::read_to_string(e.path().join("history.csv")).unwrap_or_default())
+            .map_or(0, |t| t.lines().count());
+        if rows > 8 {
+            break;
+        }
+        assert!(started.elapsed() < Duration::from_secs(30), "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: kill(2) of our own child.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGINT);
+    }
+    let out = child.wait_with_output().expect("wait");
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = json_of(&out);
+    assert_eq!(s["stop"], "requested");
+    assert_eq!(s["interrupted"], true);
+    let generations = s["generations"].as_u64().expect("generations");
+    assert!(generations >= 2);
+    let dir = out_dir(&s);
+    assert_eq!(history(&dir).len() as u64, 1 + 4 * generations);
+    let text = std::fs::read_to_string(dir.join("best.toml")).expect("best.toml");
+    Scenario::from_toml_str(&text, "best.toml").expect("best.toml parses");
+}
+
+/// One candidate set, both ways: every cost, status and trajectory digest
+/// must be identical.
+#[test]
+fn pipeline_trials_cost_exactly_what_inproc_trials_cost() {
+    let scratch = Scratch::new("pipeline");
+    // One second: the paper's gains do not settle within it (the cost's
+    // penalty branch, through the final state), random ones may.
+    let short = SCENARIO_71.replace("duration = 10.0", "duration = 1.0");
+    assert_ne!(short, SCENARIO_71);
+    let cfg = scratch.file(
+        "short.toml",
+        &format!(
+            "{short}\n[tuning]\nparticles = 2\ngenerations = 1\nseed = 3\ninclude_scenario = false\n[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n\"surface.alpha1\" = [20.0, 200.0]\n\"surface.delta\" = [1.0, 20.0]\n"
+        ),
+    );
+    let cfg = cfg.to_str().expect("utf-8");
+    let inproc = tuner(&[
+        cfg,
+        "--json",
+        "--out",
+        scratch.0.join("a").to_str().expect("utf-8"),
+    ]);
+    assert_eq!(
+        inproc.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&inproc.stderr)
+    );
+    let piped = tuner(&[
+        cfg,
+        "--mode",
+        "pipeline",
+        "--jobs",
+        "2",
+        "--json",
+        "--out",
+        scratch.0.join("b").to_str().expect("utf-8"),
+    ]);
+    assert_eq!(
+        piped.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&piped.stderr)
+    );
+    let (a, b) = (json_of(&inproc), json_of(&piped));
+    assert_eq!(b["mode"], "pipeline");
+    assert_eq!(b["failed_trials"], 0, "{b:#}");
+    for key in ["baseline", "best"] {
+        for field in [
+            "cost",
+            "digest",
+            "status",
+            "settling_time",
+            "uc_inf",
+            "params",
+        ] {
+            assert_eq!(a[key][field], b[key][field], "{key}.{field}");
+        }
+        assert!(a[key]["digest"].as_str().is_some_and(|d| d.len() == 16));
+    }
+    assert_eq!(a["baseline"]["status"], "unsettled");
+    let (ha, hb) = (history(&out_dir(&a)), history(&out_dir(&b)));
+    assert_eq!(ha.len(), 3);
+    assert_eq!(
+        ha, hb,
+        "every trial: same parameters, cost, status and digest"
+    );
+    // Successful trials leave no run directory behind.
+    assert!(!out_dir(&b).join("trials").exists());
+
+    // The in-process baseline of the library is the same number, bit for bit.
+    let file = nbeam_tuner::TuningFile::load(Path::new(cfg)).expect("loads");
+    let plan = file.plan().expect("plan");
+    let e = nbeam_tuner::CostModel::new(&file.scenario, &plan.constraints)
+        .evaluate(&nbeam_tuner::trial::inproc_trial(&file.scenario))
+        .expect("costed");
+    let piped_cost = b["baseline"]["cost"].as_f64().expect("cost");
+    assert_eq!(e.cost.to_bits(), piped_cost.to_bits());
+    assert_eq!(e.digest.as_deref(), b["baseline"]["digest"].as_str());
+}
