@@ -56,6 +56,17 @@ fn run(python: &str, config: &Path, args: &[&str]) -> std::process::Output {
         .expect("supervisor runs")
 }
 
+fn check(python: &str, config: &Path, out: &str) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .arg("check")
+        .arg(config)
+        .args(["--out", out])
+        .env("NBEAM_PYTHON", python)
+        .current_dir(workspace())
+        .output()
+        .expect("supervisor runs")
+}
+
 fn with_plant_args(extra: &str, dir: &Path) -> PathBuf {
     let text =
         std::fs::read_to_string(workspace().join("configs/python-actuator.toml")).expect("config");
@@ -154,6 +165,25 @@ fn a_mismatched_sample_type_is_named_before_the_loop_starts() {
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_default();
     assert!(stragglers.is_empty(), "left running: {stragglers}");
+
+    // `supervisor check` finds the same mismatch without running the loop,
+    // and passes the actuator as shipped.
+    let out = check(&py, &config, scratch.path());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_ne!(out.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("/measurement") && err.contains("(8 bytes, alignment 4)"),
+        "{err}"
+    );
+    let good = workspace().join("configs/python-actuator.toml");
+    let out = check(&py, &good, scratch.path());
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("ABI's layouts"));
 }
 
 /// Pids of the children of `parent` whose command line contains `needle`.

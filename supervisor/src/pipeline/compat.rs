@@ -51,11 +51,12 @@ pub enum CompatError {
         expected: Layout,
         offered: Layout,
     },
-    #[error("the {role} process exited before it opened its services ({status}); see {log}")]
+    #[error("the {role} process exited before it opened its services ({status}); its log {log} ends with: {last_line}")]
     Exited {
         role: &'static str,
         status: String,
         log: String,
+        last_line: String,
     },
     #[error("the {role} process did not open {service} within {timeout:.1} s (pipeline.startup_timeout); see {log}")]
     Timeout {
@@ -85,6 +86,19 @@ fn offered(name: &str) -> Option<Layout> {
         size: p.size(),
         alignment: p.alignment(),
     })
+}
+
+/// The last non-empty line of a process log, the usual place of its reason.
+fn last_line(log: &std::path::Path) -> String {
+    std::fs::read_to_string(log)
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_else(|| "(nothing)".to_string())
 }
 
 fn check<T: ZeroCopySend + Debug>(name: &str, role: &'static str) -> Result<bool, CompatError> {
@@ -122,6 +136,7 @@ pub fn check_plant(
                 role,
                 status: status.to_string(),
                 log: plant.log.display().to_string(),
+                last_line: last_line(&plant.log),
             });
         }
         if started.elapsed() >= timeout {
