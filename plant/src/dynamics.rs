@@ -20,10 +20,14 @@ pub fn rk4_step(
     h: f64,
     u: f64,
 ) -> [f64; 2] {
+    let d = [dist.at(t), dist.at(t + 0.5 * h), dist.at(t + h)];
+    rk4_with(c, x, h, u, d)
+}
+
+/// The RK4 step given the disturbance at the step's start, middle and end.
+#[inline]
+fn rk4_with(c: &Coefficients, x: [f64; 2], h: f64, u: f64, [d0, dm, d1]: [f64; 3]) -> [f64; 2] {
     let half = 0.5 * h;
-    let d0 = dist.at(t);
-    let dm = dist.at(t + half);
-    let d1 = dist.at(t + h);
     let k1 = derivative(c, x, u, d0);
     let k2 = derivative(c, [x[0] + half * k1[0], x[1] + half * k1[1]], u, dm);
     let k3 = derivative(c, [x[0] + half * k2[0], x[1] + half * k2[1]], u, dm);
@@ -37,6 +41,11 @@ pub fn rk4_step(
 
 /// Integrate `[t, t + period)` in `substeps` equal RK4 steps with the command
 /// held (zero-order hold).
+///
+/// The disturbance at a substep's end is the next one's start, so it is
+/// evaluated once: two evaluations per substep instead of three. Its
+/// transcendental functions are most of a period's cost, and the tuner runs
+/// millions of periods.
 #[inline]
 pub fn integrate_period(
     c: &Coefficients,
@@ -48,8 +57,13 @@ pub fn integrate_period(
     u: f64,
 ) -> [f64; 2] {
     let h = period / f64::from(substeps);
+    let mut d0 = dist.at(t);
     for i in 0..substeps {
-        x = rk4_step(c, dist, x, t + f64::from(i) * h, h, u);
+        let start = t + f64::from(i) * h;
+        let dm = dist.at(start + 0.5 * h);
+        let d1 = dist.at(t + f64::from(i + 1) * h);
+        x = rk4_with(c, x, h, u, [d0, dm, d1]);
+        d0 = d1;
     }
     x
 }
