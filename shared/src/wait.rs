@@ -100,6 +100,11 @@ fn spin(ready: &mut impl FnMut() -> bool, drain: &mut impl FnMut(), until_ns: u6
         if n % SPINS_PER_SIGNAL_CHECK == 0 && SignalHandler::termination_requested() {
             return Wake::TerminationRequested;
         }
-        std::hint::spin_loop();
+        // With more pollers than cores (three loop stages and the logger on
+        // two cores), a bare PAUSE loop holds the core until the scheduler's
+        // tick while the stage it waits for is runnable beside it: a
+        // lockstep run went from 0.7 s to 75 s. Yielding hands the core over
+        // and costs well under a microsecond when nothing else is runnable.
+        std::thread::yield_now();
     }
 }

@@ -25,9 +25,24 @@ struct Args {
         default_value = "1000,2000,5000,10000,20000"
     )]
     rates: Vec<f64>,
-    /// Wait strategies of plant, estimator and controller.
-    #[arg(long, value_delimiter = ',', default_value = "event,hybrid")]
+    /// Wait strategies: one name for plant, estimator and controller, or
+    /// `PLANT/ESTIMATOR/CONTROLLER` (e.g. `hybrid/event/event`).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "event,hybrid,hybrid/event/event"
+    )]
     strategies: Vec<String>,
+    /// SCHED_FIFO priority of the three loop processes (1-99; needs
+    /// CAP_SYS_NICE or root). Without it they run under the normal scheduler.
+    #[arg(long)]
+    fifo_priority: Option<u8>,
+    /// Pre-wake margin of hybrid waits, µs (default: the pipeline's).
+    #[arg(long)]
+    prewake_us: Option<f64>,
+    /// Spin budget of hybrid waits, µs (default: the pipeline's).
+    #[arg(long)]
+    spin_us: Option<f64>,
     /// Seconds per run.
     #[arg(long, default_value_t = 5.0)]
     duration: f64,
@@ -45,6 +60,18 @@ fn strategy(name: &str) -> anyhow::Result<WaitStrategy> {
         "hybrid" => Ok(WaitStrategy::Hybrid),
         "spin" => Ok(WaitStrategy::Spin),
         other => anyhow::bail!("--strategies: unknown strategy {other:?} (event, hybrid, spin)"),
+    }
+}
+
+/// The strategies of plant, estimator and controller named by `spec`.
+fn strategies(spec: &str) -> anyhow::Result<[WaitStrategy; 3]> {
+    let parts: Vec<&str> = spec.split('/').collect();
+    match parts.as_slice() {
+        [one] => Ok([strategy(one)?; 3]),
+        [p, e, c] => Ok([strategy(p)?, strategy(e)?, strategy(c)?]),
+        _ => anyhow::bail!(
+            "--strategies: {spec:?} is neither one strategy nor PLANT/ESTIMATOR/CONTROLLER"
+        ),
     }
 }
 
@@ -69,19 +96,22 @@ fn run(args: &Args) -> anyhow::Result<()> {
     );
     for &rate in &args.rates {
         for name in &args.strategies {
-            let wait = strategy(name)?;
+            let [plant, estimator, controller] = strategies(name)?;
             let mut s = base.clone();
             s.timing.ts = 1.0 / rate;
             s.timing.duration = args.duration;
             s.pipeline.mode = ClockMode::Realtime;
-            let cfg = ProcessConfig {
+            let cfg = |wait| ProcessConfig {
                 wait: Some(wait),
                 timer_slack_ns: Some(args.timer_slack_ns),
+                fifo_priority: args.fifo_priority,
+                prewake_us: args.prewake_us,
+                spin_us: args.spin_us,
                 ..ProcessConfig::default()
             };
-            s.processes.plant = Some(cfg.clone());
-            s.processes.estimator = Some(cfg.clone());
-            s.processes.controller = Some(cfg);
+            s.processes.plant = Some(cfg(plant));
+            s.processes.estimator = Some(cfg(estimator));
+            s.processes.controller = Some(cfg(controller));
             let outcome = pipeline::run(
                 &s,
                 &RunOptions {
@@ -113,6 +143,9 @@ fn run(args: &Args) -> anyhow::Result<()> {
             rows.push(json!({
                 "rate_hz": rate,
                 "wait": name,
+                "fifo_priority": args.fifo_priority,
+                "prewake_us": args.prewake_us,
+                "spin_us": args.spin_us,
                 "duration_s": args.duration,
                 "loop_latency_us": lat,
                 "tick_lateness_us": late,
