@@ -13,6 +13,7 @@ use anyhow::Context;
 use serde::Serialize;
 
 use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::config::WaitStrategy;
 use nbeam_shared::ipc::{self, topic, Inlet, Wake};
 use nbeam_shared::node::{self, ns_histogram, NodeArgs, Percentiles, ProcessReport, Sequenced};
 use nbeam_shared::record::StepRecord;
@@ -281,6 +282,10 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
     let mut newest = 0u64;
     let mut final_state = FinalState::default();
     let mut report = ProcessReport::new(ROLE);
+    report.apply_realtime(scenario);
+    // The record is complete whenever the logger wakes, so it always blocks
+    // on its inputs' events, whatever the strategy of the loop's stages.
+    report.wait = WaitStrategy::Event.as_str().to_string();
     let mut ended_by = "end of run";
 
     loop {

@@ -455,6 +455,10 @@ pub struct ProcessConfig {
 /// Hybrid defaults.
 pub const DEFAULT_PREWAKE_US: f64 = 60.0;
 pub const DEFAULT_SPIN_US: f64 = 250.0;
+/// Timer slack of a real-time process that sleeps to a deadline (hybrid
+/// waits, the plant's ticks) when `timer_slack_ns` is not given: the normal
+/// 50 µs slack would eat most of the pre-wake margin.
+pub const DEFAULT_TIMER_SLACK_NS: u64 = 1000;
 
 impl Scenario {
     /// Whether the plant is the project's simulated beam (which publishes truth).

@@ -153,14 +153,24 @@ impl ProcessReport {
     /// Apply the role's real-time options, say once what was refused, and
     /// record what is in force.
     pub fn apply_realtime(&mut self, scenario: &Scenario) {
-        self.realtime = crate::rt::apply(scenario.processes.get(&self.role));
+        let wait = scenario.wait_strategy(&self.role);
+        let mut cfg = scenario.processes.get(&self.role).cloned();
+        if scenario.pipeline.mode == crate::config::ClockMode::Realtime
+            && wait != crate::config::WaitStrategy::Event
+        {
+            let cfg = cfg.get_or_insert_with(Default::default);
+            cfg.timer_slack_ns = cfg
+                .timer_slack_ns
+                .or(Some(crate::config::DEFAULT_TIMER_SLACK_NS));
+        }
+        self.realtime = crate::rt::apply(cfg.as_ref());
         for refused in self.realtime.refused() {
             eprintln!(
                 "{}: real-time option processes.{}.{refused}; continuing without it",
                 self.role, self.role
             );
         }
-        self.wait = scenario.wait_strategy(&self.role).as_str().to_string();
+        self.wait = wait.as_str().to_string();
     }
 }
 

@@ -46,8 +46,9 @@ struct Args {
     /// Seconds per run.
     #[arg(long, default_value_t = 5.0)]
     duration: f64,
-    /// Timer slack of the three loop processes, ns.
-    #[arg(long, default_value_t = 1)]
+    /// Timer slack of the three loop processes, ns (the pipeline's default
+    /// for real-time processes that sleep to a deadline).
+    #[arg(long, default_value_t = nbeam_shared::config::DEFAULT_TIMER_SLACK_NS)]
     timer_slack_ns: u64,
     /// Write the results here as JSON.
     #[arg(long, default_value = "loop_bench.json")]

@@ -82,6 +82,9 @@ pub fn build(
                 "cpu_system_s": report.as_ref().map(|r| r.cpu_system_s),
                 "rejected": report.as_ref().map(|r| r.rejected),
                 "counters": report.as_ref().map(|r| r.counters.clone()),
+                "wait": report.as_ref().map(|r| r.wait.clone()),
+                "realtime": report.as_ref().map(|r| r.realtime.clone()),
+                "peak_rss_kib": report.as_ref().and_then(|r| r.peak_rss_kib),
             }),
         );
     }
@@ -216,12 +219,14 @@ pub fn text(o: &PipelineOutcome) -> String {
         for (role, r) in procs {
             let h = &r["handling_us"];
             line(format!(
-                "  {role:<10} {:<28} cpu {} s user + {} s sys, handling p50 {} µs p99 {} µs",
+                "  {role:<10} {:<28} cpu {} s user + {} s sys, handling p50 {} µs p99 {} µs, wait {}, peak RSS {} KiB",
                 r["exit"].as_str().unwrap_or("?"),
                 f(&r["cpu_user_s"], 3),
                 f(&r["cpu_system_s"], 3),
                 f(&h["p50"], 1),
-                f(&h["p99"], 1)
+                f(&h["p99"], 1),
+                r["wait"].as_str().unwrap_or("?"),
+                r["peak_rss_kib"]
             ));
         }
     }
