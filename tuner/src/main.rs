@@ -233,6 +233,15 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
     let summary_path = dir.join("summary.json");
     std::fs::write(&summary_path, text)
         .with_context(|| format!("writing {}", summary_path.display()))?;
+    // The figure is a view of history.csv, so failing to draw it is a
+    // warning: the tuning's results are already written.
+    let cost_figure = dir.join("cost.png");
+    let per_generation = output::cost_per_generation(&report);
+    if !per_generation.is_empty() {
+        if let Err(e) = nbeam_supervisor::report::plot_cost_history(&per_generation, &cost_figure) {
+            eprintln!("tuner: warning: no cost figure: {e}");
+        }
+    }
     if cli.json {
         println!("{summary}");
     } else {

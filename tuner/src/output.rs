@@ -297,3 +297,29 @@ pub fn summary_text(summary: &Json) -> String {
     ));
     out
 }
+
+/// `(generation, best cost so far, mean cost of the generation)` for each
+/// completed generation, the data of the tuning's cost figure.
+pub fn cost_per_generation(report: &Report) -> Vec<(u32, f64, f64)> {
+    let mut out: Vec<(u32, f64, f64)> = Vec::new();
+    let mut best = f64::INFINITY;
+    let mut i = 0;
+    let rows = &report.history;
+    while i < rows.len() {
+        let Some(g) = rows[i].generation else {
+            i += 1;
+            continue;
+        };
+        let mut sum = 0.0;
+        let mut n = 0usize;
+        while i < rows.len() && rows[i].generation == Some(g) {
+            let c = rows[i].evaluation.cost;
+            best = best.min(c);
+            sum += c;
+            n += 1;
+            i += 1;
+        }
+        out.push((g, best, sum / n as f64));
+    }
+    out
+}

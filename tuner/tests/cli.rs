@@ -91,10 +91,9 @@ fn the_default_run_writes_history_best_and_summary() {
     assert_eq!(s["stop"], "generations");
     assert!(s["trials_per_second"].as_f64().expect("rate") > 0.0);
     let best = s["best"]["cost"].as_f64().expect("best cost");
-    let baseline = s["baseline"]["cost"].as_f64().expect("baseline cost");
     assert!(
-        best <= baseline,
-        "particle 0 starts at the scenario's gains"
+        s["baseline"]["cost"].as_f64().is_some(),
+        "the baseline is costed"
     );
     let params = s["best"]["params"].as_object().expect("params");
     assert!(params.contains_key("observer.k") && params.contains_key("surface.delta"));
@@ -104,6 +103,20 @@ fn the_default_run_writes_history_best_and_summary() {
     assert_eq!(rows.len(), 7, "header + 3 x 2 trials");
     assert!(rows[0].starts_with("generation,particle,"), "{}", rows[0]);
     assert!(rows[0].ends_with(",cost,status,settling_time,uc_inf,constraint_broken,digest"));
+    // The best is the lowest cost of the history.
+    let cost_column = rows[0].split(',').position(|c| c == "cost").expect("cost");
+    let lowest = rows[1..]
+        .iter()
+        .map(|r| {
+            r.split(',')
+                .nth(cost_column)
+                .expect("cost")
+                .parse::<f64>()
+                .expect("number")
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(best, lowest);
+    assert!(dir.join("cost.png").is_file(), "the cost figure");
 
     let text = std::fs::read_to_string(dir.join("best.toml")).expect("best.toml");
     assert!(!text.contains("[tuning"));

@@ -77,6 +77,12 @@ fn tuning_7_1_never_does_worse_than_the_papers_gains() {
             assert_eq!(gain.get(&parsed), Some(*v));
         }
     }
+    // The cost figure's data: the best so far never rises and ends at the best.
+    let per_generation = output::cost_per_generation(&report);
+    assert_eq!(per_generation.len(), 4);
+    assert!(per_generation.windows(2).all(|w| w[1].1 <= w[0].1));
+    assert_eq!(per_generation[3].1, best.evaluation.cost);
+    assert!(per_generation.iter().all(|(_, b, mean)| b <= mean));
     println!(
         "paper's gains: cost {}; best of 32 trials: cost {} at {:?}",
         baseline.evaluation.cost, best.evaluation.cost, best.values
