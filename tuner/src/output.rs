@@ -292,7 +292,7 @@ pub fn summary_text(summary: &Json) -> String {
         ));
     }
     line(format!(
-        "  written to {}: history.csv, best.toml, summary.json",
+        "  written to {}: history.csv, best.toml, summary.json, cost.png",
         summary["out_dir"].as_str().unwrap_or("?")
     ));
     out
