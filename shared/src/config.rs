@@ -497,11 +497,12 @@ impl fmt::Display for Problem {
 /// Why a scenario could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("cannot read scenario file {path}: {source}")]
+    // The cause is in the message, not in `source()`, so that a report of
+    // the whole chain does not say it twice.
+    #[error("cannot read scenario file {path}: {cause} (give the path of a TOML scenario file, e.g. configs/paper-7.1-tsmc.toml)")]
     Read {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
@@ -540,9 +541,9 @@ impl Scenario {
 
     /// Read, parse and validate a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| ConfigError::Read {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Scenario::from_toml_str(&text, &path.display().to_string())
     }
