@@ -70,6 +70,28 @@ pub enum Ending {
     ProcessFailed { role: Role, how: String },
 }
 
+/// The kernel holds this child stopped (SIGSTOP, SIGTSTP, a debugger): a
+/// stage the others can only see as silence, so it, not the process that
+/// timed out waiting for it, is the one that failed.
+fn is_stopped(p: &Process) -> bool {
+    std::fs::read_to_string(format!("/proc/{}/stat", p.child.id()))
+        .map(|s| {
+            s.rsplit(')')
+                .next()
+                .is_some_and(|rest| rest.trim_start().starts_with(['T', 't']))
+        })
+        .unwrap_or(false)
+}
+
+/// The first child still running but stopped.
+fn stalled(processes: &[Process], exits: &[Option<Exit>]) -> Option<Role> {
+    processes
+        .iter()
+        .zip(exits)
+        .find(|(p, e)| e.is_none() && is_stopped(p))
+        .map(|(p, _)| p.role)
+}
+
 fn signal(p: &Process, sig: i32) {
     // SAFETY: plain kill(2) of the child's own process group.
     unsafe {
@@ -107,6 +129,7 @@ pub fn watch(
     let mut interrupted = false;
 
     loop {
+        let mut failed: Option<(Role, String)> = None;
         // Sleep through the node so SIGINT/SIGTERM to the supervisor are seen.
         if interrupted {
             std::thread::sleep(POLL);
@@ -128,11 +151,8 @@ pub fn watch(
                     signalled_by_supervisor: signalled,
                 };
                 let ok = st.success();
-                if !ok && ending.is_none() {
-                    ending = Some(Ending::ProcessFailed {
-                        role: p.role,
-                        how: exit.describe(),
-                    });
+                if !ok && ending.is_none() && failed.is_none() {
+                    failed = Some((p.role, exit.describe()));
                 }
                 if p.role == Role::Plant && ok && stop_sent_at.is_none() {
                     // The plant ended the run; the others finish on its end marker.
@@ -140,6 +160,18 @@ pub fn watch(
                 }
                 exits[i] = Some(exit);
             }
+        }
+        if let Some((role, how)) = failed {
+            ending = Some(match stalled(processes, &exits) {
+                Some(stopped) => Ending::ProcessFailed {
+                    role: stopped,
+                    how: format!(
+                        "was stopped (SIGSTOP or similar) and stalled the pipeline; then the {} process failed: {how}",
+                        role.as_str()
+                    ),
+                },
+                None => Ending::ProcessFailed { role, how },
+            });
         }
 
         let mut last = None;
@@ -179,26 +211,32 @@ pub fn watch(
         }
         if let Some(at) = stop_sent_at {
             if term_sent_at.is_none() && at.elapsed() >= GRACE {
+                if ending.is_none() {
+                    let grace = GRACE.as_secs_f64();
+                    ending = Some(match stalled(processes, &exits) {
+                        Some(stopped) => Ending::ProcessFailed {
+                            role: stopped,
+                            how: format!(
+                                "was stopped (SIGSTOP or similar) and did not finish within {grace:.0} s of the end of the run"
+                            ),
+                        },
+                        None => Ending::ProcessFailed {
+                            role: processes
+                                .iter()
+                                .enumerate()
+                                .find(|(i, _)| exits[*i].is_none())
+                                .map(|(_, p)| p.role)
+                                .unwrap_or(Role::Logger),
+                            how: format!("did not finish within {grace:.0} s of the end of the run"),
+                        },
+                    });
+                }
                 for (i, p) in processes.iter().enumerate() {
                     if exits[i].is_none() {
                         signal(p, libc::SIGTERM);
                     }
                 }
                 term_sent_at = Some(Instant::now());
-                if ending.is_none() {
-                    ending = Some(Ending::ProcessFailed {
-                        role: processes
-                            .iter()
-                            .enumerate()
-                            .find(|(i, _)| exits[*i].is_none())
-                            .map(|(_, p)| p.role)
-                            .unwrap_or(Role::Logger),
-                        how: format!(
-                            "did not finish within {:.0} s of the end of the run",
-                            GRACE.as_secs_f64()
-                        ),
-                    });
-                }
             }
         }
         if let Some(at) = term_sent_at {
