@@ -80,7 +80,7 @@ impl Controller {
         };
         Ok(Controller {
             law,
-            safe_command: 0.0,
+            safe_command: scenario.pipeline.safe_command,
             counters: ControllerCounters::default(),
         })
     }

@@ -3,7 +3,7 @@
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::ipc::{self, topic};
 use nbeam_shared::node::{self, NodeArgs};
-use nbeam_shared::samples::{Command, Estimate, FLAG_END};
+use nbeam_shared::samples::{Command, Estimate, FLAG_END, FLAG_INPUT_REJECTED};
 use nbeam_shared::Coefficients;
 
 use crate::Controller;
@@ -18,6 +18,7 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
         .stated_coefficients()
         .unwrap_or(Coefficients::PAPER);
     let mut controller = Controller::from_scenario(&scenario, coefficients)?;
+    let safe_command = scenario.pipeline.safe_command;
     let mut report = node::run_transform::<Estimate, Command>(
         ROLE,
         args,
@@ -29,6 +30,16 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
             stamp_ns: monotonic_ns(),
             flags: FLAG_END,
             ..Command::default()
+        },
+        |e| Command {
+            seq: e.seq,
+            stamp_ns: monotonic_ns(),
+            u: safe_command,
+            d_hat: f64::NAN,
+            s: f64::NAN,
+            s2: f64::NAN,
+            flags: FLAG_INPUT_REJECTED,
+            _pad: 0,
         },
     )?;
     let c = controller.counters();

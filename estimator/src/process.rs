@@ -3,7 +3,7 @@
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::ipc::{self, topic};
 use nbeam_shared::node::{self, NodeArgs};
-use nbeam_shared::samples::{Estimate, Measurement, FLAG_END};
+use nbeam_shared::samples::{Estimate, Measurement, FLAG_END, FLAG_INPUT_REJECTED};
 use nbeam_shared::Coefficients;
 
 use crate::Estimator;
@@ -29,6 +29,17 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
             stamp_ns: monotonic_ns(),
             flags: FLAG_END,
             ..Estimate::default()
+        },
+        // No estimate from a rejected measurement: the controller sees a
+        // non-finite estimate and answers with the safe command.
+        |m| Estimate {
+            seq: m.seq,
+            stamp_ns: monotonic_ns(),
+            x_hat: [f64::NAN; 2],
+            k1_hat: f64::NAN,
+            p_diag: [f64::NAN; 3],
+            flags: FLAG_INPUT_REJECTED,
+            _pad: 0,
         },
     )?;
     node::write_report(&args.run_dir, ROLE, &report)

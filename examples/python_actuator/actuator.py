@@ -173,6 +173,10 @@ def main() -> int:
     parser.add_argument("--prefix", default=os.environ.get("NBEAM_PREFIX"))
     parser.add_argument("--run-dir", default=os.environ.get("NBEAM_RUN_DIR", "."))
     parser.add_argument(
+        "--nan-at", type=int, default=None, metavar="K",
+        help="fault injection: publish measurement K with y = NaN (the pipeline must reject it)",
+    )
+    parser.add_argument(
         "--wrong-layout",
         action="store_true",
         help="publish an incompatible measurement type (tests the supervisor's check)",
@@ -241,7 +245,8 @@ def main() -> int:
     ended_by = "end of run"
 
     def publish(seq, flags):
-        m = Measurement(seq=seq, t=seq * ts, stamp_ns=now_ns(), y=beam.x[0],
+        y = math.nan if seq == args.nan_at else beam.x[0]
+        m = Measurement(seq=seq, t=seq * ts, stamp_ns=now_ns(), y=y,
                         u_applied=u_prev, flags=flags)
         m.x_measured[0], m.x_measured[1] = beam.x[0], beam.x[1]
         sample = publisher.loan_uninit()

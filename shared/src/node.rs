@@ -196,12 +196,44 @@ pub trait Sequenced {
     fn is_end(&self) -> bool;
     /// CLOCK_MONOTONIC when the producer published it.
     fn stamp_ns(&self) -> u64;
+    /// Every value the receiver computes with is finite.
+    fn finite(&self) -> bool;
+}
+
+/// What a receiving stage does with an input sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Step it.
+    Accept,
+    /// An old or repeated period, already answered: drop it.
+    Stale,
+    /// A value is NaN or infinite: answer it without stepping on it.
+    NonFinite,
+    /// Stamped before the previous sample: answer it without stepping on it.
+    TimeBackwards,
+}
+
+/// Judge `sample` given the next expected `seq` and the previous sample's
+/// stamp. A stage never steps on what it rejects, so one bad sample from a
+/// foreign producer cannot poison its state (an EKF fed one NaN stays NaN).
+pub fn judge<I: Sequenced>(sample: &I, expected_seq: u64, last_stamp_ns: u64) -> Verdict {
+    if sample.seq() < expected_seq {
+        Verdict::Stale
+    } else if !sample.finite() {
+        Verdict::NonFinite
+    } else if sample.stamp_ns() < last_stamp_ns {
+        Verdict::TimeBackwards
+    } else {
+        Verdict::Accept
+    }
 }
 
 /// The loop of a stage that maps each sample of `input` to one of `output`
 /// (the estimator and the controller): block on the input's event, drain it,
 /// step every waiting sample in order, publish, repeat until the end marker
-/// or SIGTERM. `end` builds the output's end marker from the input's.
+/// or SIGTERM. `end` builds the output's end marker from the input's;
+/// `reject` the answer to a rejected input (see [`judge`]), so the period
+/// still gets its output and the controller answers with the safe command.
 pub fn run_transform<I, O>(
     role: &str,
     args: &NodeArgs,
@@ -209,6 +241,7 @@ pub fn run_transform<I, O>(
     topics: (&str, &str),
     mut step: impl FnMut(&I) -> O,
     end: impl Fn(&I) -> O,
+    reject: impl Fn(&I) -> O,
 ) -> anyhow::Result<ProcessReport>
 where
     I: std::fmt::Debug + ZeroCopySend + Copy + Sequenced + 'static,
@@ -233,6 +266,8 @@ where
     let mut last_input = monotonic_ns();
     let mut seen_any = false;
     let mut expected: u64 = 0;
+    let mut last_stamp: u64 = 0;
+    let (mut rejected_stale, mut rejected_non_finite, mut rejected_time) = (0u64, 0u64, 0u64);
     let mut next_due: Option<u64> = None;
     loop {
         let patience = if seen_any {
@@ -257,9 +292,8 @@ where
             deadline,
         )?;
         if wake == Wake::TerminationRequested {
-            report.handling_us = Percentiles::of(&handling);
-            report.close(started, "terminated");
-            return Ok(report);
+            let counts = [rejected_stale, rejected_non_finite, rejected_time];
+            return Ok(finish(report, &handling, counts, started, "terminated"));
         }
         while let Some(sample) = inlet.try_receive()? {
             let taken = monotonic_ns();
@@ -267,16 +301,31 @@ where
             seen_any = true;
             if sample.is_end() {
                 outlet.send(end(&sample))?;
-                report.handling_us = Percentiles::of(&handling);
-                report.close(started, "end of run");
-                return Ok(report);
+                let counts = [rejected_stale, rejected_non_finite, rejected_time];
+                return Ok(finish(report, &handling, counts, started, "end of run"));
             }
-            if sample.seq() < expected {
-                // A sample from the past would rewind the stage's state.
-                report.rejected += 1;
-                continue;
+            match judge(&sample, expected, last_stamp) {
+                Verdict::Accept => {}
+                Verdict::Stale => {
+                    // A sample from the past would rewind the stage's state.
+                    report.rejected += 1;
+                    rejected_stale += 1;
+                    continue;
+                }
+                verdict => {
+                    report.rejected += 1;
+                    if verdict == Verdict::NonFinite {
+                        rejected_non_finite += 1;
+                    } else {
+                        rejected_time += 1;
+                    }
+                    expected = sample.seq() + 1;
+                    outlet.send(reject(&sample))?;
+                    continue;
+                }
             }
             expected = sample.seq() + 1;
+            last_stamp = sample.stamp_ns();
             if realtime {
                 // The producer runs on the plant's schedule: the next sample
                 // follows this one by one period.
@@ -290,7 +339,38 @@ where
     }
 }
 
+/// Close a stage's report: handling times and what it rejected, by reason.
+fn finish(
+    mut report: ProcessReport,
+    handling: &Histogram<u64>,
+    [stale, non_finite, time_backwards]: [u64; 3],
+    started: u64,
+    ended_by: &str,
+) -> ProcessReport {
+    report.handling_us = Percentiles::of(handling);
+    for (name, n) in [
+        ("rejected_stale", stale),
+        ("rejected_non_finite", non_finite),
+        ("rejected_time_backwards", time_backwards),
+    ] {
+        report.counters.insert(name.to_string(), n);
+    }
+    report.close(started, ended_by);
+    report
+}
+
 impl Sequenced for crate::samples::Measurement {
+    fn finite(&self) -> bool {
+        [
+            self.t,
+            self.y,
+            self.x_measured[0],
+            self.x_measured[1],
+            self.u_applied,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+    }
     fn seq(&self) -> u64 {
         self.seq
     }
@@ -303,6 +383,12 @@ impl Sequenced for crate::samples::Measurement {
 }
 
 impl Sequenced for crate::samples::Estimate {
+    fn finite(&self) -> bool {
+        // The covariance is the estimator's business; the controller uses these.
+        [self.x_hat[0], self.x_hat[1], self.k1_hat]
+            .iter()
+            .all(|v| v.is_finite())
+    }
     fn seq(&self) -> u64 {
         self.seq
     }
@@ -315,6 +401,9 @@ impl Sequenced for crate::samples::Estimate {
 }
 
 impl Sequenced for crate::samples::Command {
+    fn finite(&self) -> bool {
+        self.u.is_finite()
+    }
     fn seq(&self) -> u64 {
         self.seq
     }
@@ -327,6 +416,11 @@ impl Sequenced for crate::samples::Command {
 }
 
 impl Sequenced for crate::samples::PlantTruth {
+    fn finite(&self) -> bool {
+        [self.t, self.x[0], self.x[1], self.d]
+            .iter()
+            .all(|v| v.is_finite())
+    }
     fn seq(&self) -> u64 {
         self.seq
     }

@@ -14,6 +14,11 @@ use crate::record::{CommandOut, EstimateOut, MeasurementIn};
 /// Set on the last sample of a run on every topic: the producer stops after it.
 pub const FLAG_END: u32 = 1 << 31;
 
+/// Set on an estimate or command that answers a rejected input (a non-finite
+/// value, or a stamp earlier than the previous one): its values are not
+/// computed from it, and a command so flagged carries the safe command.
+pub const FLAG_INPUT_REJECTED: u32 = 1 << 30;
+
 /// Measurement `k`, published by the plant (or the actuator) at tick `k`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("nbeam::Measurement")]

@@ -250,8 +250,18 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     let out = child.wait_with_output().expect("supervisor ends");
     let s = json_of(&out);
     let p = &s["pipeline"];
-    let safe = p["safe_command_periods"].as_u64().expect("safe periods");
-    let misses = p["deadline_misses"].as_u64().expect("misses");
+    let why = || {
+        format!(
+            "summary {s:#}\nstderr {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    };
+    let safe = p["safe_command_periods"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no safe-command periods: {}", why()));
+    let misses = p["deadline_misses"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("no deadline misses: {}", why()));
     // About 1.5 s of the 3 s ran without commands; the watchdog holds the
     // last command for 10 periods, then applies the safe command.
     assert!(
@@ -261,4 +271,56 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     assert!(misses >= safe + 9, "misses {misses} < safe {safe} + 9");
     // The stalled controller never forwarded the end marker: the run is a failure.
     assert_ne!(out.status.code(), Some(0));
+}
+
+#[test]
+fn a_nan_measurement_is_rejected_and_answered_with_the_safe_command() {
+    let Some(py) = python() else {
+        eprintln!("skipped: no Python interpreter on this machine");
+        return;
+    };
+    let _machine = exclusive();
+    let scratch = Scratch::new("actuator-nan");
+    let config = with_plant_args("--nan-at 500", &scratch.0);
+    let out = run(
+        &py,
+        &config,
+        &[
+            "--mode",
+            "lockstep",
+            "--json",
+            "--no-report",
+            "--out",
+            scratch.path(),
+        ],
+    );
+    let s = json_of(&out);
+    // One bad sample neither stops nor poisons the loop.
+    assert_eq!(out.status.code(), Some(0), "{s:#}");
+    assert_eq!(s["pipeline"]["samples_lost"], 0);
+    let counters = |role: &str| s["processes"][role]["counters"].clone();
+    assert_eq!(counters("estimator")["rejected_non_finite"], 1, "{s:#}");
+    // The estimator answers with a non-finite estimate, which the controller
+    // rejects in turn and answers with the safe command.
+    assert_eq!(counters("controller")["rejected_non_finite"], 1, "{s:#}");
+    assert!(s["metrics"]["settling_time"].is_number(), "still settles");
+    let dir = PathBuf::from(s["run_dir"].as_str().expect("run dir"));
+    let commands = std::fs::read_to_string(dir.join("command.csv")).expect("command.csv");
+    let row: Vec<&str> = commands
+        .lines()
+        .find(|l| l.starts_with("500,"))
+        .expect("command 500")
+        .split(',')
+        .collect();
+    // seq,stamp_ns,u,d_hat,s,s2,flags
+    assert_eq!(row[2].parse::<f64>().expect("u"), 0.0, "the safe command");
+    let flags: u32 = row[6].parse().expect("flags");
+    assert_ne!(flags & nbeam_shared::samples::FLAG_INPUT_REJECTED, 0);
+    // The estimator's state survived: the next commands are computed again.
+    let next = commands
+        .lines()
+        .find(|l| l.starts_with("501,"))
+        .expect("command 501");
+    let u_next: f64 = next.split(',').nth(2).expect("u").parse().expect("u");
+    assert!(u_next.is_finite() && u_next != 0.0, "command 501: {next}");
 }
