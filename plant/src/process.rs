@@ -152,7 +152,8 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
 
     let ts_ns = (scenario.timing.ts * 1e9).round() as u64;
     let deadline_ns = (p.deadline_fraction * ts_ns as f64) as u64;
-    let input_timeout_ns = (p.input_timeout * 1e9) as u64;
+    let input_timeout = scenario.input_timeout(ROLE);
+    let input_timeout_ns = (input_timeout * 1e9) as u64;
     let mut latency = ns_histogram();
     let mut lateness = ns_histogram();
     let mut handling = ns_histogram();
@@ -237,9 +238,9 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
             }
             None if p.mode == ClockMode::Lockstep => {
                 anyhow::bail!(
-                    "no command {k} on {} within {:.1} s (pipeline.input_timeout): the controller is dead or hung",
+                    "no command {k} on {} within {:.1} s (input timeout): the estimator or the controller is dead or hung",
                     commands.name(),
-                    p.input_timeout
+                    input_timeout
                 );
             }
             None => {

@@ -400,6 +400,19 @@ impl ProcessesConfig {
     }
 }
 
+/// What the supervisor does when a process fails.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// The run stops (the default).
+    #[default]
+    Never,
+    /// Start it again, at most `max_restarts` times, after `restart_backoff`
+    /// doubling with each restart. Estimator and controller in real time
+    /// only: their state starts afresh and the plant's watchdog covers the gap.
+    OnFailure,
+}
+
 /// How a process waits for its next input.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -423,7 +436,7 @@ impl WaitStrategy {
     }
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessConfig {
     /// Program and arguments; the supervisor appends the node arguments.
@@ -450,6 +463,46 @@ pub struct ProcessConfig {
     /// `PR_SET_TIMERSLACK` in ns (the default of a normal task is 50 000).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timer_slack_ns: Option<u64>,
+    /// What the supervisor does when this process fails.
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// With `restart = "on-failure"`: restarts allowed in one run.
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    /// With `restart = "on-failure"`: seconds before the first restart,
+    /// doubled for each later one.
+    #[serde(default = "default_restart_backoff")]
+    pub restart_backoff: f64,
+    /// Seconds without input after which this process treats its producer
+    /// as dead or hung (default `pipeline.input_timeout`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_timeout: Option<f64>,
+}
+
+fn default_max_restarts() -> u32 {
+    3
+}
+fn default_restart_backoff() -> f64 {
+    0.05
+}
+
+impl Default for ProcessConfig {
+    fn default() -> ProcessConfig {
+        ProcessConfig {
+            command: None,
+            wait: None,
+            prewake_us: None,
+            spin_us: None,
+            cpus: Vec::new(),
+            fifo_priority: None,
+            mlockall: false,
+            timer_slack_ns: None,
+            restart: RestartPolicy::Never,
+            max_restarts: default_max_restarts(),
+            restart_backoff: default_restart_backoff(),
+            input_timeout: None,
+        }
+    }
 }
 
 /// Hybrid defaults.
@@ -461,6 +514,22 @@ pub const DEFAULT_SPIN_US: f64 = 250.0;
 pub const DEFAULT_TIMER_SLACK_NS: u64 = 1000;
 
 impl Scenario {
+    /// Seconds without input after which `role` gives up on its producer.
+    pub fn input_timeout(&self, role: &str) -> f64 {
+        self.processes
+            .get(role)
+            .and_then(|p| p.input_timeout)
+            .unwrap_or(self.pipeline.input_timeout)
+    }
+
+    /// `(max_restarts, first backoff)` when `role` is restarted on failure.
+    pub fn restart_of(&self, role: &str) -> Option<(u32, f64)> {
+        self.processes
+            .get(role)
+            .filter(|p| p.restart == RestartPolicy::OnFailure)
+            .map(|p| (p.max_restarts, p.restart_backoff))
+    }
+
     /// Whether the plant is the project's simulated beam (which publishes truth).
     pub fn simulated_plant(&self) -> bool {
         self.processes
@@ -616,6 +685,36 @@ impl Scenario {
                     v.problem(
                         &format!("processes.{role}.command"),
                         "must name a program as its first element",
+                    );
+                }
+            }
+            if let Some(t) = p.input_timeout {
+                v.positive(&format!("processes.{role}.input_timeout"), t);
+            }
+            if p.restart == RestartPolicy::OnFailure {
+                let key = format!("processes.{role}.restart");
+                if !matches!(role, "estimator" | "controller") {
+                    v.problem(
+                        &key,
+                        &format!("\"on-failure\" is for the estimator and the controller; the {role} cannot be restarted within a run (the plant is the clock, the logger the record)"),
+                    );
+                } else if self.pipeline.mode != ClockMode::Realtime {
+                    v.problem(
+                        &key,
+                        "\"on-failure\" needs pipeline.mode = \"realtime\": in lockstep the period in flight is lost with the process and the plant waits for it forever",
+                    );
+                }
+                if p.max_restarts == 0 {
+                    v.problem(
+                        &format!("processes.{role}.max_restarts"),
+                        "must be at least 1 with restart = \"on-failure\"",
+                    );
+                }
+                let b = p.restart_backoff;
+                if !(b.is_finite() && (0.0..=60.0).contains(&b)) {
+                    v.problem(
+                        &format!("processes.{role}.restart_backoff"),
+                        &format!("must be between 0 and 60 s (got {b})"),
                     );
                 }
             }

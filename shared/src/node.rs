@@ -262,7 +262,7 @@ where
 
     let mut handling = ns_histogram();
     let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
-    let input_timeout = Duration::from_secs_f64(scenario.pipeline.input_timeout);
+    let input_timeout = Duration::from_secs_f64(scenario.input_timeout(role));
     let mut last_input = monotonic_ns();
     let mut seen_any = false;
     let mut expected: u64 = 0;

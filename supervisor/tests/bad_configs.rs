@@ -167,6 +167,24 @@ const CASES: &[Case] = &[
         ),
         expect: &["processes.controller.fifo_priority"],
     },
+    Case {
+        name: "restart policy for the plant",
+        edit: ("[estimator]", "[processes.plant]\nrestart = \"on-failure\"\n\n[estimator]"),
+        expect: &["processes.plant.restart", "cannot be restarted"],
+    },
+    Case {
+        name: "restart policy in lockstep",
+        edit: (
+            "[estimator]",
+            "[pipeline]\nmode = \"lockstep\"\n\n[processes.controller]\nrestart = \"on-failure\"\n\n[estimator]",
+        ),
+        expect: &["processes.controller.restart", "realtime"],
+    },
+    Case {
+        name: "negative per-process input timeout",
+        edit: ("[estimator]", "[processes.estimator]\ninput_timeout = -1.0\n\n[estimator]"),
+        expect: &["processes.estimator.input_timeout"],
+    },
 ];
 
 fn scratch() -> PathBuf {

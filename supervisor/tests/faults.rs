@@ -866,3 +866,93 @@ fn the_run_s_shared_memory_is_accessible_to_its_owner_only() {
     pids.extend(summary_pids(s));
     assert_nothing_left(&before, &pids, &prefix, "access");
 }
+
+/// `restart = "on-failure"`: a controller killed mid-run is started again,
+/// the plant's watchdog covers the gap, the loop runs on with the new
+/// process, and the summary says which process was restarted, how the old
+/// one ended and at which period. The periods without commands are lost
+/// samples (exit 4), not a failure.
+#[test]
+fn a_controller_restarted_on_failure_recovers_the_loop() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("fault-restart");
+    let config = scratch.0.join("restart.toml");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/paper-7.3-adaptive.toml"),
+    )
+    .expect("config");
+    std::fs::write(
+        &config,
+        format!("{text}\n[processes.controller]\nrestart = \"on-failure\"\nmax_restarts = 1\n"),
+    )
+    .expect("write config");
+    let before = ipc_files();
+    let duration = REALTIME_S.to_string();
+    let mut run = Run::start(
+        &scratch,
+        "run",
+        &[config.to_str().expect("utf-8"), "--duration", &duration],
+    );
+    let run_dir = run.run_dir();
+    let prefix = run.prefix();
+    let victim = run.role_pid("controller");
+    run.note_children();
+    let observed = wait_for_rows(&run_dir, 1000, Duration::from_secs(15));
+    signal(victim, libc::SIGKILL);
+    // The replacement appears under the same supervisor.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let replacement = loop {
+        run.note_children();
+        let now = children_matching(run.pid(), "node controller ");
+        if let Some(&pid) = now.iter().find(|&&p| p != victim) {
+            break pid;
+        }
+        assert!(Instant::now() < deadline, "no new controller appeared");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let f = run.finish(Duration::from_secs(30));
+    let s = &f.summary;
+    let p = &s["pipeline"];
+
+    assert_eq!(s["ending"]["kind"], "completed", "{s:#}");
+    let lost = p["samples_lost"].as_u64().expect("lost");
+    assert_eq!(f.code, Some(if lost > 0 { 4 } else { 0 }), "{}", f.stderr);
+    let restarts = s["restarts"].as_array().expect("restarts");
+    assert_eq!(restarts.len(), 1, "{s:#}");
+    let r = &restarts[0];
+    assert_eq!(r["role"], "controller");
+    assert_eq!(r["old_pid"], victim);
+    assert_eq!(r["new_pid"], replacement);
+    assert!(r["how"].as_str().unwrap_or("").contains("SIGKILL"), "{r:#}");
+    let tick = r["tick"].as_u64().expect("tick");
+    // The plant reports its period ten times a second: the tick is the last
+    // report before the failure was seen, at most about 100 periods early.
+    assert!(
+        tick + 200 >= observed && tick < REALTIME_TICKS,
+        "tick {tick}, {observed} periods were logged at the kill"
+    );
+    // The new controller ended the run cleanly, after the plant's last period.
+    assert_eq!(s["processes"]["controller"]["pid"], replacement);
+    assert_eq!(s["processes"]["controller"]["exit"], "exit status 0");
+    assert_eq!(p["ticks"], REALTIME_TICKS);
+    assert!(p["safe_command_periods"].as_u64().expect("safe") > 0 || lost < 10);
+    // Commands flow again: from some period shortly after the failure to
+    // the end, every period has its command.
+    let commands: BTreeSet<u64> = seqs(&run_dir.join("command.csv")).into_iter().collect();
+    let last_missing = (0..REALTIME_TICKS)
+        .rev()
+        .find(|q| !commands.contains(q))
+        .expect("the killed controller's periods are missing");
+    eprintln!(
+        "restart: failure seen at period {tick}, commands missing up to period {last_missing}"
+    );
+    assert!(
+        last_missing > tick && last_missing < tick + 700,
+        "commands resumed only after period {last_missing} (failure seen at {tick})"
+    );
+    assert!(REALTIME_TICKS - last_missing > 1000, "{last_missing}");
+    let mut pids = run.pids.clone();
+    pids.extend(summary_pids(s));
+    pids.insert(victim);
+    assert_nothing_left(&before, &pids, &prefix, "restart");
+}

@@ -146,16 +146,34 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
             )
         });
     }
-    let (ending, exits) = watch::watch(
+    let policy = |role: Role| resolved.restart_of(role.as_str());
+    let mut respawn =
+        |role: Role| launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir);
+    let (ending, exits, restarts) = watch::watch(
         &node,
         &prefix,
         &mut processes,
         resolved.timing.steps(),
         options.progress,
+        watch::Restarter {
+            policy: &policy,
+            spawn: &mut respawn,
+        },
     )?;
     let wall = started.elapsed().as_secs_f64();
     let cleaned = cleaned_before + clean_dead_nodes();
-    let outcome = summary::build(&resolved, &run_dir, &prefix, &ending, &exits, wall, cleaned);
+    let outcome = summary::build(
+        &resolved,
+        &run_dir,
+        &prefix,
+        summary::Watched {
+            ending: &ending,
+            exits: &exits,
+            restarts: &restarts,
+        },
+        wall,
+        cleaned,
+    );
     let path = run_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&outcome.summary).context("serialising the summary")?;
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;

@@ -35,15 +35,26 @@ fn read_process(path: &Path) -> Option<ProcessReport> {
 }
 
 #[allow(clippy::too_many_arguments)]
+/// What the watcher saw.
+pub struct Watched<'a> {
+    pub ending: &'a Ending,
+    pub exits: &'a [Exit],
+    pub restarts: &'a [super::watch::Restart],
+}
+
 pub fn build(
     scenario: &Scenario,
     run_dir: &Path,
     prefix: &str,
-    ending: &Ending,
-    exits: &[Exit],
+    watched: Watched<'_>,
     wall_s: f64,
     cleaned_nodes: usize,
 ) -> PipelineOutcome {
+    let Watched {
+        ending,
+        exits,
+        restarts,
+    } = watched;
     let logger = read_json(&report_path(run_dir, Role::Logger.as_str())).ok();
     let plant: Option<PlantReport> = read_json(&report_path(run_dir, Role::Plant.as_str()))
         .ok()
@@ -141,6 +152,7 @@ pub fn build(
         "run_dir": run_dir.display().to_string(),
         "prefix": prefix,
         "stale_nodes_cleaned": cleaned_nodes,
+        "restarts": restarts,
     });
     PipelineOutcome {
         summary,
@@ -200,6 +212,16 @@ pub fn text(o: &PipelineOutcome) -> String {
         "  samples lost {}, duplicates {}, deadline misses {}, late commands {}, safe-command periods {}",
         p["samples_lost"], p["duplicates"], p["deadline_misses"], p["late_commands"], p["safe_command_periods"]
     ));
+    for r in s["restarts"].as_array().into_iter().flatten() {
+        line(format!(
+            "  restarted {} (pid {} -> {}) at period {} after it {}",
+            r["role"].as_str().unwrap_or("?"),
+            r["old_pid"],
+            r["new_pid"],
+            r["tick"],
+            r["how"].as_str().unwrap_or("?")
+        ));
+    }
     for (name, key) in [
         ("loop latency", "loop_latency_us"),
         ("tick lateness", "tick_lateness_us"),

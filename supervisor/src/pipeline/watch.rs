@@ -99,6 +99,32 @@ fn signal(p: &Process, sig: i32) {
     }
 }
 
+/// A process the supervisor started again after it failed.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    pub role: &'static str,
+    /// How the failed instance ended.
+    pub how: String,
+    /// The plant's last reported period when the failure was seen (it
+    /// reports ten times a second, so this is up to 0.1 s early).
+    pub tick: Option<u64>,
+    /// Seconds into the watch when it was started again.
+    pub at_s: f64,
+    pub old_pid: u32,
+    pub new_pid: u32,
+}
+
+/// A failed process waiting for its backoff: when it is due, how it ended,
+/// the plant's last period then, its pid.
+type PendingRestart = (Instant, String, Option<u64>, u32);
+
+/// Restarting failed processes: the policy per role and how to start one.
+pub struct Restarter<'a> {
+    /// `(max_restarts, first backoff s)` for the roles restarted on failure.
+    pub policy: &'a dyn Fn(Role) -> Option<(u32, f64)>,
+    pub spawn: &'a mut dyn FnMut(Role) -> anyhow::Result<Process>,
+}
+
 /// Watch until every child has exited.
 pub fn watch(
     node: &iceoryx2::node::Node<Ipc>,
@@ -106,7 +132,14 @@ pub fn watch(
     processes: &mut [Process],
     steps: u64,
     show_progress: bool,
-) -> anyhow::Result<(Ending, Vec<Exit>)> {
+    restarter: Restarter<'_>,
+) -> anyhow::Result<(Ending, Vec<Exit>, Vec<Restart>)> {
+    let Restarter { policy, spawn } = restarter;
+    let watch_started = Instant::now();
+    let mut restarts: Vec<Restart> = Vec::new();
+    let mut restart_count: Vec<u32> = processes.iter().map(|_| 0).collect();
+    let mut pending: Vec<Option<PendingRestart>> = processes.iter().map(|_| None).collect();
+    let mut last_tick: Option<u64> = None;
     let status = Inlet::<PlantStatus>::open(node, prefix, topic::STATUS, ipc::Delivery::Overwrite)?;
     let (_, control_service) = ipc::open_event(node, prefix, topic::CONTROL)?;
     let stopper = control_service
@@ -139,7 +172,7 @@ pub fn watch(
         }
 
         for (i, p) in processes.iter_mut().enumerate() {
-            if exits[i].is_some() {
+            if exits[i].is_some() || pending[i].is_some() {
                 continue;
             }
             if let Ok(Some(st)) = p.child.try_wait() {
@@ -151,6 +184,21 @@ pub fn watch(
                     signalled_by_supervisor: signalled,
                 };
                 let ok = st.success();
+                let may_restart = !ok
+                    && ending.is_none()
+                    && stop_sent_at.is_none()
+                    && policy(p.role).is_some_and(|(max, _)| restart_count[i] < max);
+                if may_restart {
+                    let (_, backoff) = policy(p.role).unwrap_or((0, 0.0));
+                    let delay = backoff * f64::from(1u32 << restart_count[i].min(16));
+                    pending[i] = Some((
+                        Instant::now() + Duration::from_secs_f64(delay),
+                        exit.describe(),
+                        last_tick,
+                        exit.pid,
+                    ));
+                    continue;
+                }
                 if !ok && ending.is_none() && failed.is_none() {
                     failed = Some((p.role, exit.describe()));
                 }
@@ -174,8 +222,60 @@ pub fn watch(
             });
         }
 
+        for i in 0..processes.len() {
+            let ended = ending.is_some() || stop_sent_at.is_some();
+            let due = pending[i]
+                .as_ref()
+                .is_some_and(|(at, ..)| ended || Instant::now() >= *at);
+            if !due {
+                continue;
+            }
+            let Some((_, how, tick, old_pid)) = pending[i].take() else {
+                continue;
+            };
+            if ending.is_some() || stop_sent_at.is_some() {
+                // The run ended meanwhile: the failure stands as it was.
+                exits[i] = Some(Exit {
+                    role: processes[i].role,
+                    pid: old_pid,
+                    status: processes[i].child.try_wait().ok().flatten(),
+                    signalled_by_supervisor: None,
+                });
+                continue;
+            }
+            // The dead instance's ports must go before the new one takes them.
+            super::clean_dead_nodes();
+            match spawn(processes[i].role) {
+                Ok(new) => {
+                    restart_count[i] += 1;
+                    restarts.push(Restart {
+                        role: new.role.as_str(),
+                        how,
+                        tick,
+                        at_s: watch_started.elapsed().as_secs_f64(),
+                        old_pid,
+                        new_pid: new.child.id(),
+                    });
+                    processes[i] = new;
+                }
+                Err(e) => {
+                    ending = Some(Ending::ProcessFailed {
+                        role: processes[i].role,
+                        how: format!("{how}; restarting it failed: {e:#}"),
+                    });
+                    exits[i] = Some(Exit {
+                        role: processes[i].role,
+                        pid: old_pid,
+                        status: processes[i].child.try_wait().ok().flatten(),
+                        signalled_by_supervisor: None,
+                    });
+                }
+            }
+        }
+
         let mut last = None;
         while let Ok(Some(s)) = status.try_receive() {
+            last_tick = Some(s.seq);
             last = Some(s);
         }
         if let Some(bar) = &bar {
@@ -190,7 +290,7 @@ pub fn watch(
             }
         }
 
-        if exits.iter().all(Option::is_some) {
+        if exits.iter().all(Option::is_some) && pending.iter().all(Option::is_none) {
             break;
         }
 
@@ -260,7 +360,7 @@ pub fn watch(
         bar.finish_and_clear();
     }
     let exits = exits.into_iter().flatten().collect();
-    Ok((ending.unwrap_or(Ending::Completed), exits))
+    Ok((ending.unwrap_or(Ending::Completed), exits, restarts))
 }
 
 /// Stop and reap every child (used when start-up fails).
