@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{alive, exclusive, Scratch};
+use common::{alive, children_matching, cmdline, exclusive, is_stopped, Scratch};
 use iceoryx2::prelude::*;
 use serde_json::Value;
 
@@ -204,42 +204,10 @@ fn is_ours(pid: u32) -> bool {
         .unwrap_or(false)
 }
 
-fn cmdline(pid: u32) -> Vec<String> {
-    std::fs::read(format!("/proc/{pid}/cmdline"))
-        .map(|b| {
-            b.split(|&c| c == 0)
-                .filter(|a| !a.is_empty())
-                .map(|a| String::from_utf8_lossy(a).into_owned())
-                .collect()
-        })
-        .unwrap_or_default()
-}
-
 fn arg_of(pid: u32, flag: &str) -> Option<String> {
     let args = cmdline(pid);
     let at = args.iter().position(|a| a == flag)?;
     args.get(at + 1).cloned()
-}
-
-/// Pids of the children of `parent` whose command line contains `needle`.
-fn children_matching(parent: u32, needle: &str) -> Vec<u32> {
-    let mut found = Vec::new();
-    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-        let ppid = stat
-            .rsplit(')')
-            .next()
-            .and_then(|rest| rest.split_whitespace().nth(1))
-            .and_then(|p| p.parse::<u32>().ok());
-        let line = format!("{} ", cmdline(pid).join(" "));
-        if ppid == Some(parent) && line.contains(needle) {
-            found.push(pid);
-        }
-    }
-    found
 }
 
 /// The `seq` (first column) of every complete row of a CSV log; a last line
@@ -515,17 +483,6 @@ fn killing_the_logger_stops_the_others_and_keeps_what_was_flushed() {
     for seed in SEEDS {
         kill_role_at_random_tick("logger", seed);
     }
-}
-
-/// Is `pid` held stopped by the kernel?
-fn is_stopped(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| {
-            s.rsplit(')')
-                .next()
-                .is_some_and(|r| r.trim_start().starts_with('T'))
-        })
-        .unwrap_or(false)
 }
 
 fn stop(pid: u32) {

@@ -99,12 +99,51 @@ pub fn alive(pids: &[u32]) -> Vec<u32> {
         .collect()
 }
 
+/// The state letter of `pid` in /proc (R, S, T, Z, ...).
+fn state_of(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    stat.rsplit(')').next()?.trim_start().chars().next()
+}
+
 fn is_zombie(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .map(|s| {
-            s.rsplit(')')
-                .next()
-                .is_some_and(|rest| rest.trim_start().starts_with('Z'))
+    state_of(pid) == Some('Z')
+}
+
+/// Is `pid` held stopped by the kernel (SIGSTOP, a debugger)?
+pub fn is_stopped(pid: u32) -> bool {
+    matches!(state_of(pid), Some('T' | 't'))
+}
+
+/// The arguments of `pid`'s command line.
+pub fn cmdline(pid: u32) -> Vec<String> {
+    std::fs::read(format!("/proc/{pid}/cmdline"))
+        .map(|b| {
+            b.split(|&c| c == 0)
+                .filter(|a| !a.is_empty())
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect()
         })
-        .unwrap_or(false)
+        .unwrap_or_default()
+}
+
+/// Pids of the children of `parent` whose command line, its arguments
+/// joined by spaces and followed by one, contains `needle`.
+pub fn children_matching(parent: u32, needle: &str) -> Vec<u32> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        let ppid = stat
+            .rsplit(')')
+            .next()
+            .and_then(|rest| rest.split_whitespace().nth(1))
+            .and_then(|p| p.parse::<u32>().ok());
+        let line = format!("{} ", cmdline(pid).join(" "));
+        if ppid == Some(parent) && line.contains(needle) {
+            found.push(pid);
+        }
+    }
+    found
 }
