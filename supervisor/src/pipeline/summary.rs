@@ -105,8 +105,8 @@ pub fn build(
     let ending_json = match ending {
         Ending::Completed => json!({"kind": "completed"}),
         Ending::Interrupted => json!({"kind": "interrupted"}),
-        Ending::ProcessFailed { role, how } => {
-            json!({"kind": "process_failed", "process": role.as_str(), "how": how})
+        Ending::ProcessFailed { role, how, tick } => {
+            json!({"kind": "process_failed", "process": role.as_str(), "how": how, "tick": tick})
         }
     };
     let pct = |p: Option<&nbeam_shared::node::Percentiles>| {
@@ -190,9 +190,11 @@ pub fn text(o: &PipelineOutcome) -> String {
     match &o.ending {
         Ending::Completed => {}
         Ending::Interrupted => line("  ended early: interrupted".to_string()),
-        Ending::ProcessFailed { role, how } => {
-            line(format!("  FAILED: the {} process {how}", role.as_str()))
-        }
+        Ending::ProcessFailed { role, how, tick } => line(format!(
+            "  FAILED: the {} process {how} (near period {})",
+            role.as_str(),
+            tick.map_or("–".to_string(), |t| t.to_string())
+        )),
     }
     line(format!(
         "  ‖u‖₂ {}  ‖u‖∞ {}  ‖u_c‖∞ {}  ‖e_y‖₂ {}  ‖e_y‖∞ {}  ‖e_x‖∞ {}  (grid Ts)",

@@ -67,7 +67,13 @@ pub fn signal_name(sig: i32) -> &'static str {
 pub enum Ending {
     Completed,
     Interrupted,
-    ProcessFailed { role: Role, how: String },
+    ProcessFailed {
+        role: Role,
+        how: String,
+        /// The plant's last reported period when the failure was seen (it
+        /// reports ten times a second, so up to 0.1 s early).
+        tick: Option<u64>,
+    },
 }
 
 /// The kernel holds this child stopped (SIGSTOP, SIGTSTP, a debugger): a
@@ -217,8 +223,13 @@ pub fn watch(
                         "was stopped (SIGSTOP or similar) and stalled the pipeline; then the {} process failed: {how}",
                         role.as_str()
                     ),
+                    tick: last_tick,
                 },
-                None => Ending::ProcessFailed { role, how },
+                None => Ending::ProcessFailed {
+                    role,
+                    how,
+                    tick: last_tick,
+                },
             });
         }
 
@@ -262,6 +273,7 @@ pub fn watch(
                     ending = Some(Ending::ProcessFailed {
                         role: processes[i].role,
                         how: format!("{how}; restarting it failed: {e:#}"),
+                        tick: last_tick,
                     });
                     exits[i] = Some(Exit {
                         role: processes[i].role,
@@ -319,6 +331,7 @@ pub fn watch(
                             how: format!(
                                 "was stopped (SIGSTOP or similar) and did not finish within {grace:.0} s of the end of the run"
                             ),
+                            tick: last_tick,
                         },
                         None => Ending::ProcessFailed {
                             role: processes
@@ -328,6 +341,7 @@ pub fn watch(
                                 .map(|(_, p)| p.role)
                                 .unwrap_or(Role::Logger),
                             how: format!("did not finish within {grace:.0} s of the end of the run"),
+                            tick: last_tick,
                         },
                     });
                 }
