@@ -281,7 +281,13 @@ def main() -> int:
             remaining = due - now_ns()
             if command is not None or remaining <= 0 or stop_requested:
                 break
-            c_listener.timed_wait(iox2.Duration.from_nanos(remaining))
+            # The listener's timeout is a socket timeout in whole microseconds,
+            # and 0 means "block forever": never ask for less than 1 µs.
+            try:
+                c_listener.timed_wait(iox2.Duration.from_nanos(max(remaining, 1_000)))
+            except iox2.ListenerWaitError:
+                # A signal interrupted the wait: SIGTERM sets stop_requested.
+                pass
         if command is None:
             if lockstep and not stop_requested:
                 print(f"actuator: no command {k} within {input_timeout} s", file=sys.stderr)

@@ -74,7 +74,11 @@ fn wait_for_start(
                     control::STOP => stop = true,
                     _ => {}
                 },
-                nbeam_shared::clock::until(deadline).min(Duration::from_millis(50)),
+                // A listener's timeout is a socket timeout in whole
+                // microseconds where 0 means forever: never less than 1 µs.
+                nbeam_shared::clock::until(deadline)
+                    .min(Duration::from_millis(50))
+                    .max(Duration::from_micros(1)),
             )
             .map_err(|e| anyhow::anyhow!("waiting for the start request: {e:?}"))?;
         if stop {

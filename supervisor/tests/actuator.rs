@@ -221,15 +221,45 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
         assert!(Instant::now() < deadline, "no controller process appeared");
         std::thread::sleep(Duration::from_millis(20));
     };
-    std::thread::sleep(Duration::from_millis(1500));
+    // Wait until the loop is running (the logger has joined 1000 periods),
+    // however long the Python start took, then stall the controller.
+    let started = Instant::now();
+    let rows = |dir: &Path| {
+        std::fs::read_to_string(dir.join("trajectory.csv")).map_or(0, |t| t.lines().count())
+    };
+    let run_dir = loop {
+        let dirs: Vec<PathBuf> = std::fs::read_dir(&scratch.0)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.is_dir())
+            .collect();
+        if let Some(d) = dirs.into_iter().find(|d| rows(d) > 1000) {
+            break d;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(15),
+            "the loop did not get going"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
     // SAFETY: signalling a process this test's supervisor started.
     unsafe { libc::kill(controller as libc::pid_t, libc::SIGSTOP) };
     let out = child.wait_with_output().expect("supervisor ends");
     let s = json_of(&out);
     let p = &s["pipeline"];
     let why = || {
+        let logs: String = ["plant", "estimator", "controller", "logger"]
+            .iter()
+            .map(|r| {
+                let log =
+                    std::fs::read_to_string(run_dir.join(format!("{r}.log"))).unwrap_or_default();
+                format!("\n--- {r}.log\n{log}")
+            })
+            .collect();
         format!(
-            "summary {s:#}\nstderr {}",
+            "summary {s:#}\nstderr {}{logs}",
             String::from_utf8_lossy(&out.stderr)
         )
     };
@@ -239,8 +269,8 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     let misses = p["deadline_misses"]
         .as_u64()
         .unwrap_or_else(|| panic!("no deadline misses: {}", why()));
-    // About 1.5 s of the 3 s ran without commands; the watchdog holds the
-    // last command for 10 periods, then applies the safe command.
+    // About the last 2 s of the 3 s ran without commands; the watchdog holds
+    // the last command for 10 periods, then applies the safe command.
     assert!(
         safe >= 1000,
         "safe-command periods {safe}, misses {misses}: {p:#}"
