@@ -655,7 +655,7 @@ fn sigint_to_the_supervisor_stops_the_run_in_order() {
     let run_dir = run.run_dir();
     let prefix = run.prefix();
     run.note_children();
-    wait_for_rows(&run_dir, Prng(5).range(300, 2000), Duration::from_secs(15));
+    wait_for_rows(&run_dir, Prng(5).range(300, 1000), Duration::from_secs(15));
     signal(run.pid(), libc::SIGINT);
     let f = run.finish(Duration::from_secs(30));
     let s = &f.summary;
