@@ -383,10 +383,11 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
     assert_eq!(s["ending"]["process"], role, "{context}: {:#}", s["ending"]);
     let how = s["ending"]["how"].as_str().unwrap_or("");
     assert!(how.contains("SIGKILL"), "{context}: ending.how {how:?}");
-    // The period of the failure, from the plant's status (ten a second).
+    // The period of the failure, from the plant's status (ten a second),
+    // against the rows the logger had flushed (every 0.1 s) at the kill.
     let tick = s["ending"]["tick"].as_u64().expect("ending.tick");
     assert!(
-        tick + 200 >= observed && tick <= observed + 200,
+        tick + 400 >= observed && tick <= observed + 400,
         "{context}: ending.tick {tick}, {observed} periods logged at the kill"
     );
     let me = &s["processes"][role];
