@@ -418,36 +418,33 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
             "{context}: a killed plant reports nothing"
         );
     }
-    match p["log_complete_through"].as_u64() {
-        Some(through) => {
-            assert_ne!(role, "logger", "{context}: a killed logger reports nothing");
-            assert!(
-                through + 1 >= observed,
-                "{context}: complete through {through}, {observed} rows were on disk"
-            );
-            if let Some(ticks) = p["ticks"].as_u64() {
-                assert!(
-                    through < ticks,
-                    "{context}: through {through}, ticks {ticks}"
-                );
-            }
-            assert_log_complete_through(&run_dir, through, &context);
-        }
-        None => {
-            assert_eq!(role, "logger", "{context}: no log_complete_through: {p:#}");
-            // What the logger flushed before it died is a gap-free prefix,
-            // short of the plant's last period by at most the unflushed tail.
-            let rows = seqs(&run_dir.join("trajectory.csv"));
-            assert!(rows.len() as u64 >= observed, "{context}");
-            let gap = rows.iter().enumerate().find(|(i, &q)| q != *i as u64);
-            assert!(gap.is_none(), "{context}: trajectory.csv gap at {gap:?}");
-            let ticks = p["ticks"].as_u64().expect("ticks");
-            assert!(
-                ticks - rows.len() as u64 <= LOGGER_LOSS_BOUND,
-                "{context}: {} rows on disk, the plant ran {ticks} periods",
-                rows.len()
-            );
-        }
+    let through = p["log_complete_through"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("{context}: no log_complete_through: {p:#}"));
+    // A logger that lives on logs everything it received; a killed one's
+    // files may each end at a different flush.
+    assert!(
+        role == "logger" || through + 1 >= observed,
+        "{context}: complete through {through}, {observed} rows were on disk"
+    );
+    if let Some(ticks) = p["ticks"].as_u64() {
+        assert!(
+            through < ticks,
+            "{context}: through {through}, ticks {ticks}"
+        );
+    }
+    assert_log_complete_through(&run_dir, through, &context);
+    if role == "logger" {
+        // Without its report the supervisor reads the log on disk (the
+        // shortest of its files), short of the plant's last period by at
+        // most the unflushed tail.
+        let rows = seqs(&run_dir.join("trajectory.csv"));
+        assert!(through < rows.len() as u64, "{context}");
+        let ticks = p["ticks"].as_u64().expect("ticks");
+        assert!(
+            ticks - (through + 1) <= LOGGER_LOSS_BOUND,
+            "{context}: complete through {through}, the plant ran {ticks} periods"
+        );
     }
     let mut pids = run.pids.clone();
     pids.extend(summary_pids(s));

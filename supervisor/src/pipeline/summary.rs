@@ -131,7 +131,10 @@ pub fn build(
             "samples_lost": samples_lost,
             "duplicates": duplicates,
             "incomplete_periods": logger.as_ref().map(|l| l["incomplete"].clone()),
-            "log_complete_through": logger.as_ref().map(|l| l["complete_through"].clone()),
+            "log_complete_through": match &logger {
+                Some(l) => l["complete_through"].clone(),
+                None => json!(complete_through_on_disk(run_dir)),
+            },
             "ticks": plant.as_ref().map(|p| p.ticks),
             "deadline_misses": plant.as_ref().map(|p| p.deadline_misses),
             "late_commands": plant.as_ref().map(|p| p.late_commands),
@@ -268,4 +271,30 @@ pub fn text(o: &PipelineOutcome) -> String {
         s["trajectory_digest"].as_str().unwrap_or("–")
     ));
     out
+}
+
+/// Without the logger's report (it died), the last period up to which every
+/// CSV of the log holds every period from 0. Each file is written in order
+/// and flushed on its own, so the shortest one decides; a last line cut short
+/// by the crash (no newline) does not count.
+fn complete_through_on_disk(run_dir: &Path) -> Option<u64> {
+    ["trajectory", "measurement", "truth", "estimate", "command"]
+        .iter()
+        .filter_map(|name| std::fs::read_to_string(run_dir.join(format!("{name}.csv"))).ok())
+        .map(|text| {
+            let mut rows = 0u64;
+            for line in text.split_inclusive('\n').skip(1) {
+                let seq = line
+                    .strip_suffix('\n')
+                    .and_then(|l| l.split(',').next())
+                    .and_then(|q| q.parse::<u64>().ok());
+                if seq != Some(rows) {
+                    break;
+                }
+                rows += 1;
+            }
+            rows
+        })
+        .min()
+        .and_then(|rows| rows.checked_sub(1))
 }
