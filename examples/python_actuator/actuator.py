@@ -63,6 +63,21 @@ class Command(ctypes.Structure):
         return "nbeam::Command"
 
 
+class PlantStatus(ctypes.Structure):
+    """Progress, about ten times a second (optional for an actuator)."""
+
+    _fields_ = [
+        ("seq", ctypes.c_uint64),
+        ("t", ctypes.c_double),
+        ("loop_latency_p99_ns", ctypes.c_uint64),
+        ("deadline_misses", ctypes.c_uint64),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "nbeam::PlantStatus"
+
+
 class WrongMeasurement(ctypes.Structure):
     """A deliberately incompatible layout, for the compatibility test."""
 
@@ -221,6 +236,12 @@ def main() -> int:
     commands = commands_svc.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create()
     c_listener = open_event(node, args.prefix, "command").listener_builder().create()
     control = open_event(node, args.prefix, "control").listener_builder().create()
+    status = (
+        open_pubsub(node, args.prefix, "status", PlantStatus, False)
+        .publisher_builder()
+        .backpressure_strategy(iox2.BackpressureStrategy.DiscardData)
+        .create()
+    )
 
     started = now_ns()
     give_up = started + int(startup_timeout * 1e9)
@@ -241,6 +262,7 @@ def main() -> int:
     latencies = []
     last_good, consecutive, u_prev = safe, 0, 0.0
     t0 = now_ns() + 2_000_000
+    status_every = max(1, int(round(0.1 / ts)))
     k = 0
     ended_by = "end of run"
 
@@ -310,6 +332,10 @@ def main() -> int:
             counters["saturated"] += 1
         beam.advance(k * ts, ts, applied)
         u_prev = applied
+        if k % status_every == 0:
+            st = PlantStatus(seq=k, t=k * ts, loop_latency_p99_ns=0,
+                             deadline_misses=counters["deadline_misses"])
+            status.loan_uninit().write_payload(st).send()
         k += 1
         counters["ticks"] = k
 
