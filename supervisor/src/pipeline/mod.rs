@@ -87,8 +87,9 @@ pub fn clean_dead_nodes() -> usize {
     cleaned
 }
 
-/// Run the scenario as a pipeline of processes.
-pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<PipelineOutcome> {
+/// The scenario with the command line's overrides, validated again (an
+/// override can break a rule the file kept).
+fn resolve_valid(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Scenario> {
     let resolved = resolve(scenario, options);
     let problems = resolved.validate();
     if !problems.is_empty() {
@@ -98,6 +99,12 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         }
         .into());
     }
+    Ok(resolved)
+}
+
+/// Run the scenario as a pipeline of processes.
+pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<PipelineOutcome> {
+    let resolved = resolve_valid(scenario, options)?;
     ipc::quiet_logging();
     let cleaned_before = clean_dead_nodes();
     let run_dir = run_dir::create(&options.out, &resolved.name)?;
@@ -196,15 +203,7 @@ impl PipelineOutcome {
 /// `supervisor check`: validate the scenario, start only the plant, check its
 /// sample types against the ABI, stop it. Returns a line per check passed.
 pub fn check(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Vec<String>> {
-    let resolved = resolve(scenario, options);
-    let problems = resolved.validate();
-    if !problems.is_empty() {
-        return Err(nbeam_shared::ConfigError::Invalid {
-            origin: "command-line overrides".to_string(),
-            problems,
-        }
-        .into());
-    }
+    let resolved = resolve_valid(scenario, options)?;
     ipc::quiet_logging();
     let mut passed = vec![format!("scenario {} is valid", resolved.name)];
     let run_dir = run_dir::create(&options.out, &format!("{}-check", resolved.name))?;

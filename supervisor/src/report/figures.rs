@@ -355,28 +355,16 @@ where
             });
         }
     }
-    for m in &p.hmarks {
-        let series = chart.draw_series(DashedLineSeries::new(
-            vec![(xr.start, m.at), (xr.end, m.at)],
-            8,
-            5,
-            dashed_style(m.color),
-        ))?;
-        if !m.label.is_empty() {
-            labelled = true;
-            let color = m.color;
-            series.label(m.label.as_str()).legend(move |(lx, ly)| {
-                PathElement::new(vec![(lx, ly), (lx + 8, ly)], color.stroke_width(2))
-            });
-        }
-    }
-    for m in &p.vmarks {
-        let series = chart.draw_series(DashedLineSeries::new(
-            vec![(m.at, yr.start), (m.at, yr.end)],
-            8,
-            5,
-            dashed_style(m.color),
-        ))?;
+    let horizontal = p
+        .hmarks
+        .iter()
+        .map(|m| (vec![(xr.start, m.at), (xr.end, m.at)], m));
+    let vertical = p
+        .vmarks
+        .iter()
+        .map(|m| (vec![(m.at, yr.start), (m.at, yr.end)], m));
+    for (line, m) in horizontal.chain(vertical) {
+        let series = chart.draw_series(DashedLineSeries::new(line, 8, 5, dashed_style(m.color)))?;
         if !m.label.is_empty() {
             labelled = true;
             let color = m.color;
