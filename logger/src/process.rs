@@ -14,10 +14,11 @@ use serde::Serialize;
 
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::config::WaitStrategy;
-use nbeam_shared::ipc::{self, topic, Inlet, Wake};
+use nbeam_shared::ipc::{self, topic, Tap, Wake};
 use nbeam_shared::node::{self, ns_histogram, NodeArgs, Percentiles, ProcessReport, Sequenced};
 use nbeam_shared::record::StepRecord;
 use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
+use nbeam_shared::wait::Pacer;
 use nbeam_shared::{Coefficients, Scenario};
 
 use crate::csv::RecordWriter;
@@ -232,15 +233,32 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
     let node = ipc::node(ROLE)?;
     let prefix = &args.prefix;
     let d = ipc::Delivery::for_mode(scenario.pipeline.mode);
-    let measurements = Inlet::<Measurement>::open(&node, prefix, topic::MEASUREMENT, d)?;
-    let truths = Inlet::<PlantTruth>::open(&node, prefix, topic::TRUTH, d)?;
-    let estimates = Inlet::<Estimate>::open(&node, prefix, topic::ESTIMATE, d)?;
-    let commands = Inlet::<Command>::open(&node, prefix, topic::COMMAND, d)?;
+    let measurements = Tap::<Measurement>::open(&node, prefix, topic::MEASUREMENT, d)?;
+    let truths = Tap::<PlantTruth>::open(&node, prefix, topic::TRUTH, d)?;
+    let estimates = Tap::<Estimate>::open(&node, prefix, topic::ESTIMATE, d)?;
+    let commands = Tap::<Command>::open(&node, prefix, topic::COMMAND, d)?;
+    // `poll` (the default) opens no listeners, so the loop's notifications
+    // wake only the next stage; `event` wakes on every sample of every topic,
+    // and each producer then pays for waking the logger on every publish.
+    let strategy = scenario.wait_strategy(ROLE);
+    let listeners = match strategy {
+        WaitStrategy::Poll => Vec::new(),
+        _ => [
+            topic::MEASUREMENT,
+            topic::TRUTH,
+            topic::ESTIMATE,
+            topic::COMMAND,
+        ]
+        .iter()
+        .map(|t| ipc::listener(&node, prefix, t))
+        .collect::<Result<Vec<_>, _>>()?,
+    };
     let waitset = ipc::waitset()?;
-    let _g1 = ipc::attach(&waitset, measurements.listener())?;
-    let _g2 = ipc::attach(&waitset, truths.listener())?;
-    let _g3 = ipc::attach(&waitset, estimates.listener())?;
-    let _g4 = ipc::attach(&waitset, commands.listener())?;
+    let _guards = listeners
+        .iter()
+        .map(|l| ipc::attach(&waitset, l))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut pacer = Pacer::new((scenario.poll_us(ROLE) * 1e3) as u64);
 
     let dir = &args.run_dir;
     let mut m_log = TopicLog::create(
@@ -283,18 +301,17 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
     let mut final_state = FinalState::default();
     let mut report = ProcessReport::new(ROLE);
     report.apply_realtime(scenario);
-    // The record is complete whenever the logger wakes, so it always blocks
-    // on its inputs' events, whatever the strategy of the loop's stages.
-    report.wait = WaitStrategy::Event.as_str().to_string();
+    report.wait = strategy.as_str().to_string();
     let mut ended_by = "end of run";
 
     loop {
-        let wake = ipc::wait(&waitset, Duration::from_nanos(flush_every), || {
-            measurements.drain();
-            truths.drain();
-            estimates.drain();
-            commands.drain();
-        })?;
+        let wake = if strategy == WaitStrategy::Poll {
+            pacer.wait()
+        } else {
+            ipc::wait(&waitset, Duration::from_nanos(flush_every), || {
+                listeners.iter().for_each(ipc::drain)
+            })?
+        };
         let batch_start = monotonic_ns();
         let mut handled = 0u64;
 

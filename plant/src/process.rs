@@ -36,6 +36,9 @@ pub struct PlantReport {
     pub process: ProcessReport,
     pub mode: String,
     pub ticks: u64,
+    /// Seconds from tick 0 to the end of the last period.
+    #[serde(default)]
+    pub loop_s: f64,
     /// Command `k` received minus measurement `k` sent.
     pub loop_latency_us: Percentiles,
     /// Actual minus scheduled tick time (real time only).
@@ -101,7 +104,7 @@ fn wait_for_start(
 /// clock over the last `prewake` before the tick.
 fn start_tick(policy: &WaitPolicy, scheduled: u64) {
     match policy.strategy {
-        WaitStrategy::Event => sleep_until_ns(scheduled),
+        WaitStrategy::Event | WaitStrategy::Poll => sleep_until_ns(scheduled),
         WaitStrategy::Hybrid => {
             sleep_until_ns(scheduled.saturating_sub(policy.prewake_ns));
             while monotonic_ns() < scheduled {
@@ -166,6 +169,10 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
     let mut next_status = monotonic_ns();
     let steps = scenario.timing.steps();
     let t0 = monotonic_ns() + START_LEAD_NS;
+    let loop_start = match p.mode {
+        ClockMode::Realtime => t0,
+        ClockMode::Lockstep => monotonic_ns(),
+    };
     let mut ended_by = "end of run";
 
     for k in 0..steps {
@@ -291,6 +298,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
         }
     }
 
+    report.loop_s = monotonic_ns().saturating_sub(loop_start) as f64 * 1e-9;
     // The end marker on every topic the plant owns lets each stage stop.
     let (m, truth) = plant.measure();
     measurements.send(Measurement {

@@ -424,6 +424,9 @@ pub enum WaitStrategy {
     /// Sleep on an absolute deadline until `prewake_us` before the input is
     /// due, poll for at most `spin_us`, then block on the event.
     Hybrid,
+    /// The logger only: sleep `poll_us` between looks at every input, with
+    /// no listeners, so the loop's notifications never wake it.
+    Poll,
 }
 
 impl WaitStrategy {
@@ -432,6 +435,7 @@ impl WaitStrategy {
             WaitStrategy::Event => "event",
             WaitStrategy::Spin => "spin",
             WaitStrategy::Hybrid => "hybrid",
+            WaitStrategy::Poll => "poll",
         }
     }
 }
@@ -442,7 +446,8 @@ pub struct ProcessConfig {
     /// Program and arguments; the supervisor appends the node arguments.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub command: Option<Vec<String>>,
-    /// Default: `hybrid` in real time, `event` in lockstep.
+    /// Default: `hybrid` in real time, `event` in lockstep; the logger's
+    /// `poll` in real time, `event` in lockstep.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wait: Option<WaitStrategy>,
     /// Hybrid: wake this long before the input is due (µs).
@@ -451,6 +456,9 @@ pub struct ProcessConfig {
     /// Hybrid: poll at most this long before blocking (µs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub spin_us: Option<f64>,
+    /// Poll: the time between looks at the inputs (µs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poll_us: Option<f64>,
     /// CPU affinity: the CPUs this process may run on.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub cpus: Vec<usize>,
@@ -463,6 +471,11 @@ pub struct ProcessConfig {
     /// `PR_SET_TIMERSLACK` in ns (the default of a normal task is 50 000).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timer_slack_ns: Option<u64>,
+    /// Hold a PM QoS request on `/dev/cpu_dma_latency` for this wake-up
+    /// latency (µs) while the process runs; 0 keeps idle CPUs polling
+    /// instead of halting. Machine-wide, needs root.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_dma_latency_us: Option<u32>,
     /// What the supervisor does when this process fails.
     #[serde(default)]
     pub restart: RestartPolicy,
@@ -493,10 +506,12 @@ impl Default for ProcessConfig {
             wait: None,
             prewake_us: None,
             spin_us: None,
+            poll_us: None,
             cpus: Vec::new(),
             fifo_priority: None,
             mlockall: false,
             timer_slack_ns: None,
+            cpu_dma_latency_us: None,
             restart: RestartPolicy::Never,
             max_restarts: default_max_restarts(),
             restart_backoff: default_restart_backoff(),
@@ -508,6 +523,9 @@ impl Default for ProcessConfig {
 /// Hybrid defaults.
 pub const DEFAULT_PREWAKE_US: f64 = 60.0;
 pub const DEFAULT_SPIN_US: f64 = 250.0;
+/// The logger's default `poll_us`: a few wake-ups per 10 ms, far inside
+/// what a subscriber's buffer holds at any rate the loop runs.
+pub const DEFAULT_POLL_US: f64 = 2000.0;
 /// Timer slack of a real-time process that sleeps to a deadline (hybrid
 /// waits, the plant's ticks) when `timer_slack_ns` is not given: the normal
 /// 50 µs slack would eat most of the pre-wake margin.
@@ -543,10 +561,24 @@ impl Scenario {
         self.processes
             .get(role)
             .and_then(|p| p.wait)
-            .unwrap_or(match self.pipeline.mode {
-                ClockMode::Realtime => WaitStrategy::Hybrid,
-                ClockMode::Lockstep => WaitStrategy::Event,
+            .unwrap_or(match (role, self.pipeline.mode) {
+                // In real time a polling logger keeps its wake-ups off the
+                // loop's path (each publish then wakes only the next stage).
+                // In lockstep the logger waking on every sample keeps both
+                // vCPUs out of their idle halt, which makes every hand-off
+                // cheaper: a polling logger there halved the throughput.
+                ("logger", ClockMode::Realtime) => WaitStrategy::Poll,
+                (_, ClockMode::Realtime) => WaitStrategy::Hybrid,
+                (_, ClockMode::Lockstep) => WaitStrategy::Event,
             })
+    }
+
+    /// A polling role's interval between looks at its inputs (µs).
+    pub fn poll_us(&self, role: &str) -> f64 {
+        self.processes
+            .get(role)
+            .and_then(|p| p.poll_us)
+            .unwrap_or(DEFAULT_POLL_US)
     }
 }
 
@@ -715,6 +747,26 @@ impl Scenario {
                     v.problem(
                         &format!("processes.{role}.restart_backoff"),
                         &format!("must be between 0 and 60 s (got {b})"),
+                    );
+                }
+            }
+            match (role, p.wait) {
+                ("logger", Some(WaitStrategy::Hybrid | WaitStrategy::Spin)) => v.problem(
+                    &format!("processes.{role}.wait"),
+                    "the logger waits by \"poll\" or \"event\" (it has no schedule to wake for)",
+                ),
+                (r, Some(WaitStrategy::Poll)) if r != "logger" => v.problem(
+                    &format!("processes.{role}.wait"),
+                    "\"poll\" is the logger's: a loop stage waits by \"event\", \"hybrid\" or \"spin\"",
+                ),
+                _ => {}
+            }
+            if let Some(x) = p.poll_us {
+                let key = format!("processes.{role}.poll_us");
+                if v.positive(&key, x) && x > 100_000.0 {
+                    v.problem(
+                        &key,
+                        "must be at most 100 000 µs (a subscriber's buffer holds 4096 samples)",
                     );
                 }
             }

@@ -218,39 +218,32 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
     }
 }
 
-/// The receiving end of a topic.
-pub struct Inlet<T: Debug + ZeroCopySend + 'static> {
+/// The subscribing half of a topic without a listener: its owner looks for
+/// samples when it chooses, and the publishers' notifications never reach
+/// it, so they cost the loop nothing (the logger, which polls).
+pub struct Tap<T: Debug + ZeroCopySend + 'static> {
     name: String,
     subscriber: Subscriber<Ipc, T, ()>,
-    listener: Listener<Ipc>,
     _service: publish_subscribe::PortFactory<Ipc, T, ()>,
-    _event: event::PortFactory<Ipc>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
+impl<T: Debug + ZeroCopySend + Copy + 'static> Tap<T> {
     pub fn open(
         node: &Node<Ipc>,
         prefix: &str,
         topic: &str,
         delivery: Delivery,
-    ) -> Result<Inlet<T>, IpcError> {
+    ) -> Result<Tap<T>, IpcError> {
         let (name, service) = open_topic::<T>(node, prefix, topic, delivery)?;
-        let (_, event) = open_event(node, prefix, topic)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(limits::SUBSCRIBER_BUFFER)
             .create()
             .map_err(|e| IpcError::new(&name, "create subscriber", e))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|e| IpcError::new(&name, "create listener", e))?;
-        Ok(Inlet {
+        Ok(Tap {
             name,
             subscriber,
-            listener,
             _service: service,
-            _event: event,
         })
     }
 
@@ -270,6 +263,59 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
         self.subscriber.has_samples().unwrap_or(false)
     }
 
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// A listener on a topic's event: what a receiver blocks on.
+pub fn listener(node: &Node<Ipc>, prefix: &str, topic: &str) -> Result<Listener<Ipc>, IpcError> {
+    let (name, event) = open_event(node, prefix, topic)?;
+    event
+        .listener_builder()
+        .create()
+        .map_err(|e| IpcError::new(&name, "create listener", e))
+}
+
+/// Consume a listener's pending wake-ups, so that the next wait blocks.
+#[inline]
+pub fn drain(listener: &Listener<Ipc>) {
+    // A failed drain shows up as an early wake-up, which every caller
+    // tolerates by re-checking its own deadline.
+    let _ = listener.try_wait(|_| {});
+}
+
+/// The receiving end of a topic: a subscriber and a listener on its event.
+pub struct Inlet<T: Debug + ZeroCopySend + 'static> {
+    tap: Tap<T>,
+    listener: Listener<Ipc>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
+    pub fn open(
+        node: &Node<Ipc>,
+        prefix: &str,
+        topic: &str,
+        delivery: Delivery,
+    ) -> Result<Inlet<T>, IpcError> {
+        Ok(Inlet {
+            tap: Tap::open(node, prefix, topic, delivery)?,
+            listener: listener(node, prefix, topic)?,
+        })
+    }
+
+    /// The next waiting sample, if any (a copy: samples are small).
+    #[inline]
+    pub fn try_receive(&self) -> Result<Option<T>, IpcError> {
+        self.tap.try_receive()
+    }
+
+    /// Whether a sample is waiting, without taking it.
+    #[inline]
+    pub fn has_samples(&self) -> bool {
+        self.tap.has_samples()
+    }
+
     pub fn listener(&self) -> &Listener<Ipc> {
         &self.listener
     }
@@ -277,13 +323,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inlet<T> {
     /// Consume pending wake-ups, so that the next wait blocks.
     #[inline]
     pub fn drain(&self) {
-        // A failed drain shows up as an early wake-up, which every caller
-        // tolerates by re-checking its own deadline.
-        let _ = self.listener.try_wait(|_| {});
+        drain(&self.listener);
     }
 
     pub fn name(&self) -> &str {
-        &self.name
+        self.tap.name()
     }
 }
 

@@ -156,7 +156,10 @@ impl ProcessReport {
         let wait = scenario.wait_strategy(&self.role);
         let mut cfg = scenario.processes.get(&self.role).cloned();
         if scenario.pipeline.mode == crate::config::ClockMode::Realtime
-            && wait != crate::config::WaitStrategy::Event
+            && matches!(
+                wait,
+                crate::config::WaitStrategy::Hybrid | crate::config::WaitStrategy::Spin
+            )
         {
             let cfg = cfg.get_or_insert_with(Default::default);
             cfg.timer_slack_ns = cfg

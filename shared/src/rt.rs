@@ -1,6 +1,7 @@
 //! Real-time options a process applies to itself at start: CPU affinity,
-//! SCHED_FIFO, `mlockall`, timer slack. A refused option does not stop the
-//! run; the report says what was asked, what is in force, and why not.
+//! SCHED_FIFO, `mlockall`, timer slack, a CPU wake-up latency request. A
+//! refused option does not stop the run; the report says what was asked,
+//! what is in force, and why not.
 
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +27,8 @@ pub struct RtReport {
     pub mlockall: Option<Applied>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timer_slack: Option<Applied>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_dma_latency: Option<Applied>,
 }
 
 impl RtReport {
@@ -36,6 +39,7 @@ impl RtReport {
             ("fifo_priority", &self.fifo),
             ("mlockall", &self.mlockall),
             ("timer_slack_ns", &self.timer_slack),
+            ("cpu_dma_latency_us", &self.cpu_dma_latency),
         ]
         .iter()
         .filter_map(|(k, a)| {
@@ -90,6 +94,20 @@ pub fn apply(cfg: Option<&ProcessConfig>) -> RtReport {
         let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
         report.mlockall = Some(outcome("true".into(), rc));
     }
+    if let Some(us) = cfg.cpu_dma_latency_us {
+        report.cpu_dma_latency = Some(match hold_cpu_latency(us) {
+            Ok(()) => Applied {
+                requested: format!("{us}"),
+                in_force: true,
+                error: None,
+            },
+            Err(e) => Applied {
+                requested: format!("{us}"),
+                in_force: false,
+                error: Some(format!("{CPU_DMA_LATENCY}: {e}")),
+            },
+        });
+    }
     if let Some(prio) = cfg.fifo_priority {
         let param = libc::sched_param {
             sched_priority: libc::c_int::from(prio),
@@ -99,6 +117,29 @@ pub fn apply(cfg: Option<&ProcessConfig>) -> RtReport {
         report.fifo = Some(outcome(format!("{prio}"), rc));
     }
     report
+}
+
+const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// The open request; the kernel drops it when the file closes, at exit.
+static CPU_LATENCY_REQUEST: std::sync::OnceLock<std::fs::File> = std::sync::OnceLock::new();
+
+/// Ask the kernel's PM QoS for CPU wake-ups within `us` microseconds. On a
+/// VM whose idle vCPUs halt, every wake-up of a halted vCPU is a round trip
+/// through the hypervisor; with 0 the idle governor polls instead (the
+/// machine's idle time then burns its cores), which is what `cyclictest`
+/// does by default.
+fn hold_cpu_latency(us: u32) -> std::io::Result<()> {
+    use std::io::Write;
+    if CPU_LATENCY_REQUEST.get().is_some() {
+        return Ok(());
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(CPU_DMA_LATENCY)?;
+    f.write_all(&(us.min(i32::MAX as u32) as i32).to_ne_bytes())?;
+    let _ = CPU_LATENCY_REQUEST.set(f);
+    Ok(())
 }
 
 /// Peak resident set size of this process (VmHWM), KiB.
@@ -128,5 +169,29 @@ mod tests {
         let now = unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) };
         assert_eq!(now, 1000);
         assert!(peak_rss_kib().is_some_and(|k| k > 0));
+    }
+
+    #[test]
+    fn a_cpu_latency_request_is_in_force_while_held_or_reported_as_refused() {
+        let cfg = ProcessConfig {
+            cpu_dma_latency_us: Some(0),
+            ..ProcessConfig::default()
+        };
+        let writable = std::fs::OpenOptions::new()
+            .write(true)
+            .open(CPU_DMA_LATENCY)
+            .is_ok();
+        let r = apply(Some(&cfg)).cpu_dma_latency.expect("reported");
+        if writable {
+            assert!(r.in_force, "{r:?}");
+            // Reading the device gives the machine's current target, which
+            // the request held by this process bounds.
+            let target = std::fs::read(CPU_DMA_LATENCY).expect("readable");
+            let target = i32::from_ne_bytes(target[..4].try_into().expect("4 bytes"));
+            assert_eq!(target, 0);
+        } else {
+            assert!(!r.in_force);
+            assert!(r.error.is_some_and(|e| e.contains(CPU_DMA_LATENCY)));
+        }
     }
 }

@@ -54,7 +54,8 @@ impl WaitPolicy {
         deadline_ns: u64,
     ) -> Result<Wake, IpcError> {
         match self.strategy {
-            WaitStrategy::Event => {
+            // `Poll` is the logger's (validation keeps it off the stages).
+            WaitStrategy::Event | WaitStrategy::Poll => {
                 if ready() {
                     return Ok(Wake::Checked);
                 }
@@ -106,5 +107,34 @@ fn spin(ready: &mut impl FnMut() -> bool, drain: &mut impl FnMut(), until_ns: u6
         // lockstep run went from 0.7 s to 75 s. Yielding hands the core over
         // and costs well under a microsecond when nothing else is runnable.
         std::thread::yield_now();
+    }
+}
+
+/// Wakes every `interval_ns` on an absolute schedule, for a process that
+/// takes whatever is waiting rather than waking on each sample.
+#[derive(Debug, Clone, Copy)]
+pub struct Pacer {
+    interval_ns: u64,
+    next_ns: u64,
+}
+
+impl Pacer {
+    pub fn new(interval_ns: u64) -> Pacer {
+        Pacer {
+            interval_ns,
+            next_ns: monotonic_ns() + interval_ns,
+        }
+    }
+
+    /// Sleep to the next wake-up; `TerminationRequested` on SIGTERM or SIGINT.
+    pub fn wait(&mut self) -> Wake {
+        sleep_until_ns(self.next_ns);
+        // A late wake-up moves the schedule rather than catching up in a burst.
+        self.next_ns = (self.next_ns + self.interval_ns).max(monotonic_ns());
+        if SignalHandler::termination_requested() {
+            Wake::TerminationRequested
+        } else {
+            Wake::Checked
+        }
     }
 }

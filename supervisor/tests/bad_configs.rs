@@ -185,6 +185,29 @@ const CASES: &[Case] = &[
         edit: ("[estimator]", "[processes.estimator]\ninput_timeout = -1.0\n\n[estimator]"),
         expect: &["processes.estimator.input_timeout"],
     },
+    Case {
+        name: "a loop stage told to poll like the logger",
+        edit: ("[estimator]", "[processes.controller]\nwait = \"poll\"\n\n[estimator]"),
+        expect: &["processes.controller.wait", "logger"],
+    },
+    Case {
+        name: "the logger told to wait by a schedule it does not have",
+        edit: ("[estimator]", "[processes.logger]\nwait = \"hybrid\"\n\n[estimator]"),
+        expect: &["processes.logger.wait", "\"poll\" or \"event\""],
+    },
+    Case {
+        name: "a polling interval longer than a buffer lasts",
+        edit: ("[estimator]", "[processes.logger]\npoll_us = 5e5\n\n[estimator]"),
+        expect: &["processes.logger.poll_us", "at most 100 000"],
+    },
+    Case {
+        name: "a negative wake-up latency request",
+        edit: (
+            "[estimator]",
+            "[processes.plant]\ncpu_dma_latency_us = -5\n\n[estimator]",
+        ),
+        expect: &["cpu_dma_latency_us", "line"],
+    },
 ];
 
 fn scratch() -> PathBuf {

@@ -64,6 +64,7 @@ fn realtime_run_loses_nothing_and_cleans_up_after_itself() {
     let s = json_of(&out);
     assert_eq!(out.status.code(), Some(0), "{s:#}");
     assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["processes"]["logger"]["wait"], "poll");
     assert_eq!(s["steps"], 2000);
     let p = &s["pipeline"];
     assert_eq!(p["samples_lost"], 0, "{p:#}");
@@ -152,5 +153,47 @@ fn two_pipelines_at_once_do_not_see_each_other() {
         assert_eq!(s["pipeline"]["duplicates"], 0);
         assert_eq!(s["pipeline"]["samples_lost"], 0);
         assert_eq!(s["pipeline"]["ticks"], 10_000);
+    }
+}
+
+/// The logger's two ways of waiting (`poll`, the real-time default, opens no
+/// listeners; `event` wakes on every sample, the lockstep default) each
+/// record every period in the other's mode too.
+#[test]
+fn either_way_the_logger_waits_it_records_every_period() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("logger-wait");
+    let base = std::fs::read_to_string(PAPER[0]).expect("paper config");
+    let inproc = json_of(&supervisor(&["simulate", PAPER[0], "--json"]));
+    for (wait, mode, duration) in [("poll", "lockstep", "10"), ("event", "realtime", "1")] {
+        let config = std::path::Path::new(scratch.path()).join(format!("logger-{wait}.toml"));
+        let text = format!("{base}\n[processes.logger]\nwait = \"{wait}\"\n");
+        std::fs::write(&config, text).expect("write config");
+        let config = config.display().to_string();
+        let out = supervisor(&[
+            "run",
+            &config,
+            "--mode",
+            mode,
+            "--duration",
+            duration,
+            "--json",
+            "--out",
+            scratch.path(),
+        ]);
+        let s = json_of(&out);
+        assert_eq!(out.status.code(), Some(0), "{wait}: {s:#}");
+        assert_eq!(s["processes"]["logger"]["wait"], wait);
+        let p = &s["pipeline"];
+        assert_eq!(p["samples_lost"], 0, "{wait}: {p:#}");
+        assert_eq!(p["duplicates"], 0, "{wait}");
+        assert_eq!(p["incomplete_periods"], 0, "{wait}: {p:#}");
+        assert_eq!(
+            s["steps"], p["ticks"],
+            "{wait}: every tick is a logged period"
+        );
+        if mode == "lockstep" {
+            assert_eq!(s["trajectory_digest"], inproc["trajectory_digest"]);
+        }
     }
 }

@@ -2,7 +2,10 @@
 //! tick lateness percentiles, deadline misses and CPU share.
 //!
 //! `loop_bench [--rates 1000,2000,5000,10000,20000] [--strategies event,hybrid,spin]
-//!  [--duration 5] [--json FILE]`
+//!  [--duration 5] [--cpu-dma-latency-us 0] [--json FILE]`
+//!
+//! Before each rate a `floor` row: one bare thread sleeping to the same
+//! schedule with nothing else running, i.e. what the machine itself allows.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -12,7 +15,10 @@ use clap::Parser;
 use serde_json::{json, Value};
 
 use nbeam_benches::{cell, machine};
-use nbeam_shared::config::{ClockMode, ProcessConfig, WaitStrategy};
+use nbeam_shared::clock::{monotonic_ns, sleep_until_ns};
+use nbeam_shared::config::{ClockMode, ProcessConfig, WaitStrategy, DEFAULT_PREWAKE_US};
+use nbeam_shared::node::{ns_histogram, Percentiles};
+use nbeam_shared::rt;
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
@@ -26,7 +32,8 @@ struct Args {
     )]
     rates: Vec<f64>,
     /// Wait strategies: one name for plant, estimator and controller, or
-    /// `PLANT/ESTIMATOR/CONTROLLER` (e.g. `hybrid/event/event`).
+    /// `PLANT/ESTIMATOR/CONTROLLER` (e.g. `hybrid/event/event`), optionally
+    /// followed by the logger's (`/poll`, the default, or `/event`).
     #[arg(
         long,
         value_delimiter = ',',
@@ -50,6 +57,14 @@ struct Args {
     /// for real-time processes that sleep to a deadline).
     #[arg(long, default_value_t = nbeam_shared::config::DEFAULT_TIMER_SLACK_NS)]
     timer_slack_ns: u64,
+    /// Hold a `/dev/cpu_dma_latency` request of this many µs in the three
+    /// loop processes (0: idle vCPUs poll instead of halting; needs root).
+    #[arg(long)]
+    cpu_dma_latency_us: Option<u32>,
+    /// Leave out the machine's floor: a bare thread of this process sleeping
+    /// to the same schedule, with nothing else running, before each rate.
+    #[arg(long)]
+    no_floor: bool,
     /// Write the results here as JSON.
     #[arg(long, default_value = "loop_bench.json")]
     json: PathBuf,
@@ -60,18 +75,23 @@ fn strategy(name: &str) -> anyhow::Result<WaitStrategy> {
         "event" => Ok(WaitStrategy::Event),
         "hybrid" => Ok(WaitStrategy::Hybrid),
         "spin" => Ok(WaitStrategy::Spin),
-        other => anyhow::bail!("--strategies: unknown strategy {other:?} (event, hybrid, spin)"),
+        "poll" => Ok(WaitStrategy::Poll),
+        other => {
+            anyhow::bail!("--strategies: unknown strategy {other:?} (event, hybrid, spin, poll)")
+        }
     }
 }
 
-/// The strategies of plant, estimator and controller named by `spec`.
-fn strategies(spec: &str) -> anyhow::Result<[WaitStrategy; 3]> {
+/// The strategies of plant, estimator, controller and logger named by `spec`.
+fn strategies(spec: &str) -> anyhow::Result<[WaitStrategy; 4]> {
     let parts: Vec<&str> = spec.split('/').collect();
+    let poll = WaitStrategy::Poll;
     match parts.as_slice() {
-        [one] => Ok([strategy(one)?; 3]),
-        [p, e, c] => Ok([strategy(p)?, strategy(e)?, strategy(c)?]),
+        [one] => Ok([strategy(one)?, strategy(one)?, strategy(one)?, poll]),
+        [p, e, c] => Ok([strategy(p)?, strategy(e)?, strategy(c)?, poll]),
+        [p, e, c, l] => Ok([strategy(p)?, strategy(e)?, strategy(c)?, strategy(l)?]),
         _ => anyhow::bail!(
-            "--strategies: {spec:?} is neither one strategy nor PLANT/ESTIMATOR/CONTROLLER"
+            "--strategies: {spec:?} is neither one strategy nor PLANT/ESTIMATOR/CONTROLLER[/LOGGER]"
         ),
     }
 }
@@ -96,8 +116,35 @@ fn run(args: &Args) -> anyhow::Result<()> {
         "cores"
     );
     for &rate in &args.rates {
+        if !args.no_floor {
+            let late = floor(args, rate)?;
+            let misses = late.misses;
+            let late = json!(late.lateness);
+            println!(
+                "{:>7} {:>7} | {:>8} {:>8} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>6} {:>6}",
+                rate,
+                "floor",
+                "-",
+                "-",
+                "-",
+                "-",
+                cell(&late["p50"], 1),
+                cell(&late["p99"], 1),
+                cell(&late["max"], 0),
+                misses,
+                "-",
+                "-",
+            );
+            rows.push(json!({
+                "rate_hz": rate,
+                "wait": "floor",
+                "duration_s": args.duration,
+                "tick_lateness_us": late,
+                "ticks_later_than_a_period": misses,
+            }));
+        }
         for name in &args.strategies {
-            let [plant, estimator, controller] = strategies(name)?;
+            let [plant, estimator, controller, logger] = strategies(name)?;
             let mut s = base.clone();
             s.timing.ts = 1.0 / rate;
             s.timing.duration = args.duration;
@@ -108,11 +155,16 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 fifo_priority: args.fifo_priority,
                 prewake_us: args.prewake_us,
                 spin_us: args.spin_us,
+                cpu_dma_latency_us: args.cpu_dma_latency_us,
                 ..ProcessConfig::default()
             };
             s.processes.plant = Some(cfg(plant));
             s.processes.estimator = Some(cfg(estimator));
             s.processes.controller = Some(cfg(controller));
+            s.processes.logger = Some(ProcessConfig {
+                wait: Some(logger),
+                ..ProcessConfig::default()
+            });
             let outcome = pipeline::run(
                 &s,
                 &RunOptions {
@@ -163,6 +215,52 @@ fn run(args: &Args) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", args.json.display()))?;
     println!("results written to {}", args.json.display());
     Ok(())
+}
+
+/// The machine's own floor at `rate`.
+struct Floor {
+    lateness: Percentiles,
+    /// Ticks later than one period: what would be a miss in the loop.
+    misses: u64,
+}
+
+/// One thread sleeps to the plant's schedule the way a hybrid plant does
+/// (absolute sleep to `prewake` before the tick, then polls the clock), with
+/// the same timer slack and wake-up latency request, and nothing else
+/// running: its lateness is what the machine gives any process.
+fn floor(args: &Args, rate: f64) -> anyhow::Result<Floor> {
+    let ts_ns = (1e9 / rate).round() as u64;
+    let prewake_ns = (args.prewake_us.unwrap_or(DEFAULT_PREWAKE_US) * 1e3) as u64;
+    let steps = (args.duration * rate).round() as u64;
+    let cfg = ProcessConfig {
+        timer_slack_ns: Some(args.timer_slack_ns),
+        cpu_dma_latency_us: args.cpu_dma_latency_us,
+        ..ProcessConfig::default()
+    };
+    let worker = std::thread::spawn(move || {
+        // Timer slack is per thread: this one sets its own.
+        let _ = rt::apply(Some(&cfg));
+        let mut lateness = ns_histogram();
+        let mut misses = 0;
+        let t0 = monotonic_ns() + 2_000_000;
+        for k in 0..steps {
+            let scheduled = t0 + k * ts_ns;
+            sleep_until_ns(scheduled.saturating_sub(prewake_ns));
+            while monotonic_ns() < scheduled {
+                std::hint::spin_loop();
+            }
+            let late = monotonic_ns() - scheduled;
+            lateness.saturating_record(late);
+            misses += u64::from(late > ts_ns);
+        }
+        Floor {
+            lateness: Percentiles::of(&lateness),
+            misses,
+        }
+    });
+    worker
+        .join()
+        .map_err(|_| anyhow::anyhow!("the floor measurement's thread panicked"))
 }
 
 fn main() -> ExitCode {

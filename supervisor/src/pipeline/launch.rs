@@ -121,7 +121,8 @@ struct Expect {
 
 /// The ports every role opens: the plant publishes measurement and truth and
 /// subscribes to command; the estimator turns measurement into estimate; the
-/// controller estimate into command; the logger subscribes to all four.
+/// controller estimate into command; the logger subscribes to all four, and
+/// listens to them unless it polls (the counts below include its listeners).
 const EXPECT: [Expect; 4] = [
     Expect {
         topic: topic::MEASUREMENT,
@@ -168,15 +169,24 @@ pub enum HandshakeError {
     Interrupted,
 }
 
+/// The run's services, as the handshake looks for them.
+pub struct Ports<'a> {
+    pub prefix: &'a str,
+    pub delivery: ipc::Delivery,
+    /// The logger waits on events (`event`) rather than polling.
+    pub logger_listens: bool,
+}
+
 /// Wait until every role's ports are connected, then tell the plant to start.
 pub fn handshake(
     node: &iceoryx2::node::Node<Ipc>,
-    prefix: &str,
-    delivery: ipc::Delivery,
+    ports: &Ports,
     processes: &mut [Process],
     timeout: Duration,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<(), HandshakeError> {
+    let (prefix, delivery) = (ports.prefix, ports.delivery);
+    let polling_logger = usize::from(!ports.logger_listens);
     let measurement = ipc::open_topic::<Measurement>(node, prefix, topic::MEASUREMENT, delivery)?.1;
     let truth = ipc::open_topic::<PlantTruth>(node, prefix, topic::TRUTH, delivery)?.1;
     let estimate = ipc::open_topic::<Estimate>(node, prefix, topic::ESTIMATE, delivery)?.1;
@@ -230,13 +240,14 @@ pub fn handshake(
         let mut missing = Vec::new();
         for ((e, (pubs, subs)), ev) in EXPECT.iter().zip(counts).zip(&events) {
             let listeners = ev.dynamic_config().number_of_listeners();
-            if pubs < e.publishers || subs < e.subscribers || listeners < e.listeners {
+            let wanted = e.listeners - polling_logger;
+            if pubs < e.publishers || subs < e.subscribers || listeners < wanted {
                 missing.push(format!(
                     "{}: {pubs}/{} publishers, {subs}/{} subscribers, {listeners}/{} listeners",
                     ipc::service_name_of(prefix, e.topic),
                     e.publishers,
                     e.subscribers,
-                    e.listeners
+                    wanted
                 ));
             }
         }

@@ -17,7 +17,7 @@ pub use summary::PipelineOutcome;
 
 use std::path::PathBuf;
 
-use nbeam_shared::config::ClockMode;
+use nbeam_shared::config::{ClockMode, WaitStrategy};
 
 /// What the user asked `supervisor run` for.
 #[derive(Debug, Clone)]
@@ -141,7 +141,12 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         }
     }
     let delivery = ipc::Delivery::for_mode(resolved.pipeline.mode);
-    if let Err(e) = launch::handshake(&node, &prefix, delivery, &mut processes, startup, &|| {
+    let ports = launch::Ports {
+        prefix: &prefix,
+        delivery,
+        logger_listens: resolved.wait_strategy("logger") != WaitStrategy::Poll,
+    };
+    if let Err(e) = launch::handshake(&node, &ports, &mut processes, startup, &|| {
         node.wait(Duration::ZERO).is_err()
     }) {
         watch::kill_all(&mut processes);

@@ -136,6 +136,10 @@ pub fn build(
                 None => json!(complete_through_on_disk(run_dir)),
             },
             "ticks": plant.as_ref().map(|p| p.ticks),
+            "loop_s": plant.as_ref().map(|p| p.loop_s),
+            "periods_per_second": plant.as_ref().and_then(|p| {
+                (p.loop_s > 0.0).then(|| p.ticks as f64 / p.loop_s)
+            }),
             "deadline_misses": plant.as_ref().map(|p| p.deadline_misses),
             "late_commands": plant.as_ref().map(|p| p.late_commands),
             "safe_command_periods": plant.as_ref().map(|p| p.safe_command_periods),
