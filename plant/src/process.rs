@@ -142,8 +142,6 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
         .listener_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("{prefix}/control: create listener: {e:?}"))?;
-    let waitset = ipc::waitset()?;
-    let _guard = ipc::attach(&waitset, commands.listener())?;
 
     let mut report = PlantReport {
         process: ProcessReport::new(ROLE),
@@ -223,7 +221,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
                 break;
             }
             if policy.wait(
-                &waitset,
+                commands.listener(),
                 || commands.has_samples(),
                 || commands.drain(),
                 None,

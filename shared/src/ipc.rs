@@ -1,12 +1,14 @@
 //! The pipeline's transport: iceoryx2 services named `<prefix>/<topic>`,
 //! each a publish-subscribe service paired with an event service of the same
-//! name. A sender publishes then notifies; a receiver blocks on the event in
-//! a WaitSet, drains the listener, then takes every waiting sample.
+//! name. A sender publishes then notifies; a loop stage blocks on its one
+//! input's listener ([`wait_one`], which allocates nothing), a receiver of
+//! several inputs in a WaitSet ([`wait`]); either drains the listener, then
+//! takes every waiting sample.
 
 use std::fmt::Debug;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -357,6 +359,38 @@ pub fn wait(
         }
         WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => Wake::Checked,
     })
+}
+
+/// Longest single block in [`wait_one`] between looks at the termination flag.
+const SIGNAL_CHECK: Duration = Duration::from_millis(50);
+
+/// Block on one listener until an event arrives or `timeout` passes, and
+/// consume its pending events. Unlike a WaitSet's wait, which collects the
+/// triggered attachments into a fresh `Vec` on every wake-up, this allocates
+/// nothing. SIGTERM and SIGINT interrupt the socket wait (a receive timeout
+/// is never restarted), and the wait never blocks longer than 50 ms between
+/// looks at the termination flag.
+pub fn wait_one(listener: &Listener<Ipc>, timeout: Duration) -> Result<Wake, IpcError> {
+    use iceoryx2_bb_posix::signal::SignalHandler;
+    let deadline = crate::clock::monotonic_ns().saturating_add(timeout.as_nanos() as u64);
+    loop {
+        if SignalHandler::termination_requested() {
+            return Ok(Wake::TerminationRequested);
+        }
+        let left = crate::clock::until(deadline);
+        if left.is_zero() {
+            return Ok(Wake::Checked);
+        }
+        // A listener's timeout is a socket timeout in whole microseconds,
+        // where 0 means forever.
+        let slice = left.min(SIGNAL_CHECK).max(Duration::from_micros(1));
+        match listener.timed_wait(|_| {}, slice) {
+            Ok(0) => {}
+            Ok(_) => return Ok(Wake::Checked),
+            Err(ListenerWaitError::InterruptSignal) => {}
+            Err(e) => return Err(IpcError::new("listener", "wait", e)),
+        }
+    }
 }
 
 /// A WaitSet that reports SIGTERM and SIGINT as [`Wake::TerminationRequested`].

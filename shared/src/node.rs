@@ -260,8 +260,6 @@ where
     let delivery = ipc::Delivery::for_mode(scenario.pipeline.mode);
     let inlet = Inlet::<I>::open(&node, &args.prefix, topics.0, delivery)?;
     let outlet = Outlet::<O>::open(&node, &args.prefix, topics.1, delivery)?;
-    let waitset = ipc::waitset()?;
-    let _guard = ipc::attach(&waitset, inlet.listener())?;
 
     let mut handling = ns_histogram();
     let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
@@ -288,7 +286,7 @@ where
         }
         let deadline = monotonic_ns() + (patience - idle).as_nanos() as u64;
         let wake = policy.wait(
-            &waitset,
+            inlet.listener(),
             || inlet.has_samples(),
             || inlet.drain(),
             next_due,

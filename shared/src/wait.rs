@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::WaitSet;
+use iceoryx2::port::listener::Listener;
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::clock::{monotonic_ns, sleep_until_ns};
@@ -41,13 +41,13 @@ impl WaitPolicy {
         }
     }
 
-    /// Wait until `ready()` holds or `deadline_ns` passes. `expected_ns` is
-    /// when the input is due, if the schedule says. `drain` consumes the
-    /// input's pending events. Returns `TerminationRequested` on SIGTERM or
-    /// SIGINT.
+    /// Wait until `ready()` holds or `deadline_ns` passes, blocking (if at
+    /// all) on the input's `listener`. `expected_ns` is when the input is
+    /// due, if the schedule says. `drain` consumes the input's pending
+    /// events. Returns `TerminationRequested` on SIGTERM or SIGINT.
     pub fn wait(
         &self,
-        waitset: &WaitSet<Ipc>,
+        listener: &Listener<Ipc>,
         mut ready: impl FnMut() -> bool,
         mut drain: impl FnMut(),
         expected_ns: Option<u64>,
@@ -59,7 +59,7 @@ impl WaitPolicy {
                 if ready() {
                     return Ok(Wake::Checked);
                 }
-                ipc::wait(waitset, until(deadline_ns), drain)
+                ipc::wait_one(listener, until(deadline_ns))
             }
             WaitStrategy::Spin => Ok(spin(&mut ready, &mut drain, deadline_ns)),
             WaitStrategy::Hybrid => {
@@ -76,7 +76,7 @@ impl WaitPolicy {
                 if ready() || monotonic_ns() >= deadline_ns {
                     return Ok(Wake::Checked);
                 }
-                ipc::wait(waitset, until(deadline_ns), drain)
+                ipc::wait_one(listener, until(deadline_ns))
             }
         }
     }

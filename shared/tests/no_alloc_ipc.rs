@@ -21,8 +21,6 @@ fn a_receiving_stage_allocates_nothing_per_period() {
             .expect("outlet");
     let inlet = Inlet::<Measurement>::open(&node, &prefix, topic::MEASUREMENT, Delivery::Overwrite)
         .expect("inlet");
-    let waitset = ipc::waitset().expect("waitset");
-    let _guard = ipc::attach(&waitset, inlet.listener()).expect("attach");
     let spin = WaitPolicy {
         strategy: nbeam_shared::config::WaitStrategy::Spin,
         prewake_ns: 0,
@@ -47,7 +45,7 @@ fn a_receiving_stage_allocates_nothing_per_period() {
         ours += allocations(|| {
             let far = nbeam_shared::clock::monotonic_ns() + 1_000_000_000;
             spin.wait(
-                &waitset,
+                inlet.listener(),
                 || inlet.has_samples(),
                 || inlet.drain(),
                 None,
@@ -64,14 +62,48 @@ fn a_receiving_stage_allocates_nothing_per_period() {
         ours, 0,
         "{ours} allocations in 1000 poll/receive/drain cycles"
     );
-    // iceoryx2 0.10's publish-and-notify allocates a little per sample; keep
-    // it bounded so a regression shows.
+    // iceoryx2 0.10 allocates once per loan (see below); keep it bounded so
+    // a regression shows.
     eprintln!("iceoryx2 publish + notify: {sends} allocations per 1000 samples");
-    assert!(sends <= 2000, "{sends} allocations per 1000 sends");
+    assert!(sends <= 1000, "{sends} allocations per 1000 sends");
 
-    // Blocking in iceoryx2's WaitSet also allocates: its wait collects the
-    // triggered descriptors into a fresh Vec.
+    // Blocking on the input's listener, as every loop stage does, allocates
+    // nothing either.
+    let event = WaitPolicy::event();
     let mut blocking = 0;
+    // The first wait sets up iceoryx2's signal handler; the rest are counted.
+    for seq in 0..101 {
+        outlet
+            .send(Measurement {
+                seq,
+                ..Measurement::default()
+            })
+            .expect("send");
+        while inlet.try_receive().expect("receive").is_some() {}
+        let n = allocations(|| {
+            let far = nbeam_shared::clock::monotonic_ns() + 1_000_000_000;
+            // The sample is taken, its event still pending: the wait returns
+            // on the event and consumes it.
+            let wake = event
+                .wait(inlet.listener(), || false, || inlet.drain(), None, far)
+                .expect("wait");
+            assert_eq!(wake, ipc::Wake::Checked);
+        });
+        if seq > 0 {
+            blocking += n;
+        }
+    }
+    assert_eq!(blocking, 0, "{blocking} allocations per 100 blocking waits");
+    assert!(
+        !inlet.listener().try_wait(|_| {}).is_ok_and(|n| n > 0),
+        "every wait consumed its event"
+    );
+
+    // iceoryx2's WaitSet (the logger's `event` wait over four listeners)
+    // allocates: its wait collects the triggered attachments into a fresh Vec.
+    let waitset = ipc::waitset().expect("waitset");
+    let _guard = ipc::attach(&waitset, inlet.listener()).expect("attach");
+    let mut waitset_allocs = 0;
     for seq in 0..100 {
         outlet
             .send(Measurement {
@@ -79,7 +111,7 @@ fn a_receiving_stage_allocates_nothing_per_period() {
                 ..Measurement::default()
             })
             .expect("send");
-        blocking += allocations(|| {
+        waitset_allocs += allocations(|| {
             ipc::wait(&waitset, std::time::Duration::from_secs(1), || {
                 inlet.drain()
             })
@@ -87,9 +119,57 @@ fn a_receiving_stage_allocates_nothing_per_period() {
         });
         while inlet.try_receive().expect("receive").is_some() {}
     }
-    eprintln!("WaitSet blocking path: {blocking} allocations per 100 wake-ups");
+    eprintln!("WaitSet blocking path: {waitset_allocs} allocations per 100 wake-ups");
     assert!(
-        blocking <= 300,
-        "{blocking} allocations per 100 WaitSet wake-ups"
+        waitset_allocs <= 300,
+        "{waitset_allocs} allocations per 100 WaitSet wake-ups"
     );
+}
+
+/// Where iceoryx2 0.10 allocates on the sending side: each loan builds the
+/// sample's shared state in a fresh `Arc` (`ChunkMutSharedState::new`);
+/// sending, notifying, receiving and draining allocate nothing. If an
+/// upgrade removes the loan's allocation, the first assertion says so.
+#[test]
+fn iceoryx2_allocates_once_per_loan_and_nowhere_else() {
+    ipc::quiet_logging();
+    let node = ipc::node("alloc-split").expect("node");
+    let prefix = format!("nbeam-test/alloc-split/{}", std::process::id());
+    let (_, service) =
+        ipc::open_topic::<Measurement>(&node, &prefix, topic::MEASUREMENT, Delivery::Overwrite)
+            .expect("service");
+    let (_, event) = ipc::open_event(&node, &prefix, topic::MEASUREMENT).expect("event");
+    let publisher = service.publisher_builder().create().expect("publisher");
+    let subscriber = service.subscriber_builder().create().expect("subscriber");
+    let notifier = event.notifier_builder().create().expect("notifier");
+    let listener = event.listener_builder().create().expect("listener");
+    publisher
+        .send_copy(Measurement::default())
+        .expect("first send");
+    notifier.notify().expect("first notify");
+
+    let [mut loan, mut send, mut notify, mut receive, mut drain] = [0u64; 5];
+    for seq in 0..1000 {
+        let mut loaned = None;
+        loan += allocations(|| loaned = Some(publisher.loan_uninit().expect("loan")));
+        let sample = loaned.expect("loaned").write_payload(Measurement {
+            seq,
+            ..Measurement::default()
+        });
+        send += allocations(|| {
+            sample.send().expect("send");
+        });
+        notify += allocations(|| {
+            notifier.notify().expect("notify");
+        });
+        receive += allocations(|| while subscriber.receive().expect("receive").is_some() {});
+        drain += allocations(|| {
+            let _ = listener.try_wait(|_| {});
+        });
+    }
+    eprintln!(
+        "per 1000: loan {loan}, send {send}, notify {notify}, receive {receive}, drain {drain}"
+    );
+    assert_eq!(loan, 1000, "one allocation per loan in iceoryx2 0.10");
+    assert_eq!([send, notify, receive, drain], [0; 4]);
 }

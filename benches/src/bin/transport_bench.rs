@@ -96,12 +96,10 @@ where
     let node = ipc::node("bench-relay")?;
     let inlet = Inlet::<I>::open(&node, prefix, input, Delivery::Overwrite)?;
     let outlet = Outlet::<O>::open(&node, prefix, output, Delivery::Overwrite)?;
-    let ws = ipc::waitset()?;
-    let _g = ipc::attach(&ws, inlet.listener())?;
     let mut due = None;
     loop {
         wait.wait(
-            &ws,
+            inlet.listener(),
             || inlet.has_samples(),
             || inlet.drain(),
             due,
@@ -252,8 +250,6 @@ fn origin(
     let outlet =
         Outlet::<Measurement>::open(&node, prefix, topic::MEASUREMENT, Delivery::Overwrite)?;
     let inlet = Inlet::<Command>::open(&node, prefix, topic::COMMAND, Delivery::Overwrite)?;
-    let ws = ipc::waitset()?;
-    let _g = ipc::attach(&ws, inlet.listener())?;
     // Wait for the chain to connect: b and c subscribe.
     let (_, svc) =
         ipc::open_topic::<Measurement>(&node, prefix, topic::MEASUREMENT, Delivery::Overwrite)?;
@@ -300,7 +296,7 @@ fn origin(
             }
             anyhow::ensure!(monotonic_ns() < deadline, "no reply to {k} within 5 s");
             wait.wait(
-                &ws,
+                inlet.listener(),
                 || inlet.has_samples(),
                 || inlet.drain(),
                 None,
