@@ -237,7 +237,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport
     let truths = Tap::<PlantTruth>::open(&node, prefix, topic::TRUTH, d)?;
     let estimates = Tap::<Estimate>::open(&node, prefix, topic::ESTIMATE, d)?;
     let commands = Tap::<Command>::open(&node, prefix, topic::COMMAND, d)?;
-    // `poll` (the default) opens no listeners, so the loop's notifications
+    // `poll` (the real-time default) opens no listeners, so the notifications
     // wake only the next stage; `event` wakes on every sample of every topic,
     // and each producer then pays for waking the logger on every publish.
     let strategy = scenario.wait_strategy(ROLE);
