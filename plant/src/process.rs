@@ -12,8 +12,8 @@ use std::time::Duration;
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
-use nbeam_shared::clock::{monotonic_ns, sleep_until_ns};
-use nbeam_shared::config::{ClockMode, WaitStrategy};
+use nbeam_shared::clock::{monotonic_ns, until};
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::ipc::{self, control, topic, Inlet, Outlet, Wake};
 use nbeam_shared::node::{self, ns_histogram, NodeArgs, Percentiles, ProcessReport};
 use nbeam_shared::samples::{plant_flags, Command, Measurement, PlantStatus, PlantTruth, FLAG_END};
@@ -65,26 +65,15 @@ fn wait_for_start(
 ) -> anyhow::Result<bool> {
     let deadline = monotonic_ns() + timeout.as_nanos() as u64;
     loop {
-        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
-            return Ok(false);
-        }
         let mut start = false;
         let mut stop = false;
-        control
-            .timed_wait(
-                |e| match e.id.as_value() {
-                    control::START => start = true,
-                    control::STOP => stop = true,
-                    _ => {}
-                },
-                // A listener's timeout is a socket timeout in whole
-                // microseconds where 0 means forever: never less than 1 µs.
-                nbeam_shared::clock::until(deadline)
-                    .min(Duration::from_millis(50))
-                    .max(Duration::from_micros(1)),
-            )
-            .map_err(|e| anyhow::anyhow!("waiting for the start request: {e:?}"))?;
-        if stop {
+        let wake = ipc::wait_events(control, until(deadline), |e| match e.id.as_value() {
+            control::START => start = true,
+            control::STOP => stop = true,
+            _ => {}
+        })
+        .context("waiting for the start request")?;
+        if wake == Wake::TerminationRequested || stop {
             return Ok(false);
         }
         if start {
@@ -95,26 +84,6 @@ fn wait_for_start(
                 "no start request within {:.1} s (pipeline.startup_timeout): the supervisor did not see every process connect",
                 timeout.as_secs_f64()
             );
-        }
-    }
-}
-
-/// Begin tick `k` on time: an absolute sleep, which wakes late by the timer
-/// slack plus the wake-up cost, and with `hybrid` or `spin` a poll of the
-/// clock over the last `prewake` before the tick.
-fn start_tick(policy: &WaitPolicy, scheduled: u64) {
-    match policy.strategy {
-        WaitStrategy::Event | WaitStrategy::Poll => sleep_until_ns(scheduled),
-        WaitStrategy::Hybrid => {
-            sleep_until_ns(scheduled.saturating_sub(policy.prewake_ns));
-            while monotonic_ns() < scheduled {
-                std::hint::spin_loop();
-            }
-        }
-        WaitStrategy::Spin => {
-            while monotonic_ns() < scheduled {
-                std::hint::spin_loop();
-            }
         }
     }
 }
@@ -176,7 +145,7 @@ fn run_loop(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<PlantReport>
     for k in 0..steps {
         let scheduled = t0 + k * ts_ns;
         if p.mode == ClockMode::Realtime {
-            start_tick(&policy, scheduled);
+            policy.start_tick(scheduled);
             lateness.saturating_record(monotonic_ns().saturating_sub(scheduled));
         }
         let mut stop = false;

@@ -12,6 +12,7 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::EventActivation;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::waitset::WaitSetRunResult;
@@ -361,16 +362,26 @@ pub fn wait(
     })
 }
 
-/// Longest single block in [`wait_one`] between looks at the termination flag.
+/// Longest single block in [`wait_events`] between looks at the termination flag.
 const SIGNAL_CHECK: Duration = Duration::from_millis(50);
 
 /// Block on one listener until an event arrives or `timeout` passes, and
 /// consume its pending events. Unlike a WaitSet's wait, which collects the
 /// triggered attachments into a fresh `Vec` on every wake-up, this allocates
-/// nothing. SIGTERM and SIGINT interrupt the socket wait (a receive timeout
-/// is never restarted), and the wait never blocks longer than 50 ms between
-/// looks at the termination flag.
+/// nothing.
 pub fn wait_one(listener: &Listener<Ipc>, timeout: Duration) -> Result<Wake, IpcError> {
+    wait_events(listener, timeout, |_| {})
+}
+
+/// [`wait_one`], handing each consumed event to `on_event`. SIGTERM and
+/// SIGINT interrupt the socket wait (a receive timeout is never restarted),
+/// and the wait never blocks longer than 50 ms between looks at the
+/// termination flag.
+pub fn wait_events(
+    listener: &Listener<Ipc>,
+    timeout: Duration,
+    mut on_event: impl FnMut(EventActivation),
+) -> Result<Wake, IpcError> {
     use iceoryx2_bb_posix::signal::SignalHandler;
     let deadline = crate::clock::monotonic_ns().saturating_add(timeout.as_nanos() as u64);
     loop {
@@ -384,7 +395,7 @@ pub fn wait_one(listener: &Listener<Ipc>, timeout: Duration) -> Result<Wake, Ipc
         // A listener's timeout is a socket timeout in whole microseconds,
         // where 0 means forever.
         let slice = left.min(SIGNAL_CHECK).max(Duration::from_micros(1));
-        match listener.timed_wait(|_| {}, slice) {
+        match listener.timed_wait(&mut on_event, slice) {
             Ok(0) => {}
             Ok(_) => return Ok(Wake::Checked),
             Err(ListenerWaitError::InterruptSignal) => {}

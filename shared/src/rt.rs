@@ -95,17 +95,11 @@ pub fn apply(cfg: Option<&ProcessConfig>) -> RtReport {
         report.mlockall = Some(outcome("true".into(), rc));
     }
     if let Some(us) = cfg.cpu_dma_latency_us {
-        report.cpu_dma_latency = Some(match hold_cpu_latency(us) {
-            Ok(()) => Applied {
-                requested: format!("{us}"),
-                in_force: true,
-                error: None,
-            },
-            Err(e) => Applied {
-                requested: format!("{us}"),
-                in_force: false,
-                error: Some(format!("{CPU_DMA_LATENCY}: {e}")),
-            },
+        let held = hold_cpu_latency(us);
+        report.cpu_dma_latency = Some(Applied {
+            requested: format!("{us}"),
+            in_force: held.is_ok(),
+            error: held.err().map(|e| format!("{CPU_DMA_LATENCY}: {e}")),
         });
     }
     if let Some(prio) = cfg.fifo_priority {

@@ -41,6 +41,24 @@ impl WaitPolicy {
         }
     }
 
+    /// Begin a tick scheduled at `scheduled_ns` on time: an absolute sleep,
+    /// which wakes late by the timer slack plus the wake-up cost, and with
+    /// `hybrid` or `spin` a poll of the clock over the last `prewake` before
+    /// the tick.
+    pub fn start_tick(&self, scheduled_ns: u64) {
+        let sleep_to = match self.strategy {
+            WaitStrategy::Event | WaitStrategy::Poll => scheduled_ns,
+            WaitStrategy::Hybrid => scheduled_ns.saturating_sub(self.prewake_ns),
+            WaitStrategy::Spin => 0,
+        };
+        if sleep_to > monotonic_ns() {
+            sleep_until_ns(sleep_to);
+        }
+        while monotonic_ns() < scheduled_ns {
+            std::hint::spin_loop();
+        }
+    }
+
     /// Wait until `ready()` holds or `deadline_ns` passes, blocking (if at
     /// all) on the input's `listener`. `expected_ns` is when the input is
     /// due, if the schedule says. `drain` consumes the input's pending

@@ -15,10 +15,11 @@ use clap::Parser;
 use serde_json::{json, Value};
 
 use nbeam_benches::{cell, machine};
-use nbeam_shared::clock::{monotonic_ns, sleep_until_ns};
+use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::config::{ClockMode, ProcessConfig, WaitStrategy, DEFAULT_PREWAKE_US};
 use nbeam_shared::node::{ns_histogram, Percentiles};
 use nbeam_shared::rt;
+use nbeam_shared::wait::WaitPolicy;
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
@@ -237,6 +238,11 @@ fn floor(args: &Args, rate: f64) -> anyhow::Result<Floor> {
         cpu_dma_latency_us: args.cpu_dma_latency_us,
         ..ProcessConfig::default()
     };
+    let policy = WaitPolicy {
+        strategy: WaitStrategy::Hybrid,
+        prewake_ns,
+        spin_ns: 0,
+    };
     let worker = std::thread::spawn(move || {
         // Timer slack is per thread: this one sets its own.
         let _ = rt::apply(Some(&cfg));
@@ -245,10 +251,7 @@ fn floor(args: &Args, rate: f64) -> anyhow::Result<Floor> {
         let t0 = monotonic_ns() + 2_000_000;
         for k in 0..steps {
             let scheduled = t0 + k * ts_ns;
-            sleep_until_ns(scheduled.saturating_sub(prewake_ns));
-            while monotonic_ns() < scheduled {
-                std::hint::spin_loop();
-            }
+            policy.start_tick(scheduled);
             let late = monotonic_ns() - scheduled;
             lateness.saturating_record(late);
             misses += u64::from(late > ts_ns);
