@@ -13,7 +13,7 @@ use nbeam_supervisor::scenarios::{DEFAULT, PAPER};
 
 fn steps(c: &mut Criterion) {
     let adaptive = DEFAULT.load().expect("embedded scenario");
-    let coeffs = nbeam_supervisor::coefficients(&adaptive);
+    let coeffs = adaptive.model.coefficients();
 
     let mut plant = SimulatedPlant::new(&adaptive, coeffs);
     c.bench_function("plant period (10 RK4 substeps)", |b| {

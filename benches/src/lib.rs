@@ -3,6 +3,9 @@
 //! pipeline at several rates and wait strategies) and `transport_bench` (a
 //! three-hop chain over iceoryx2 and over Unix datagram sockets).
 
+pub mod output;
+pub mod wire;
+
 use serde_json::{json, Value};
 
 /// What machine a result was measured on.

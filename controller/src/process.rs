@@ -2,36 +2,28 @@
 
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::ipc::{self, topic};
-use nbeam_shared::node::{self, NodeArgs};
+use nbeam_shared::node::{self, NodeArgs, Transform};
 use nbeam_shared::samples::{Command, Estimate, FLAG_END, FLAG_INPUT_REJECTED};
-use nbeam_shared::Coefficients;
+use nbeam_shared::Role;
 
 use crate::Controller;
 
-pub const ROLE: &str = "controller";
+pub const ROLE: Role = Role::Controller;
 
 pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
     ipc::quiet_logging();
     let scenario = node::load_scenario(args)?;
-    let coefficients = scenario
-        .model
-        .stated_coefficients()
-        .unwrap_or(Coefficients::PAPER);
-    let mut controller = Controller::from_scenario(&scenario, coefficients)?;
+    let mut controller = Controller::from_scenario(&scenario, scenario.model.coefficients())?;
     let safe_command = scenario.pipeline.safe_command;
-    let mut report = node::run_transform::<Estimate, Command>(
-        ROLE,
-        args,
-        &scenario,
-        (topic::ESTIMATE, topic::COMMAND),
-        |e| Command::from_output(&controller.step(&e.to_output()), monotonic_ns()),
-        |e| Command {
+    let stage = Transform {
+        step: |e: &Estimate| Command::from_output(&controller.step(&e.to_output()), monotonic_ns()),
+        end: |e: &Estimate| Command {
             seq: e.seq,
             stamp_ns: monotonic_ns(),
             flags: FLAG_END,
             ..Command::default()
         },
-        |e| Command {
+        reject: |e: &Estimate| Command {
             seq: e.seq,
             stamp_ns: monotonic_ns(),
             u: safe_command,
@@ -41,7 +33,9 @@ pub fn run(args: &NodeArgs) -> anyhow::Result<()> {
             flags: FLAG_INPUT_REJECTED,
             _pad: 0,
         },
-    )?;
+    };
+    let topics = (topic::ESTIMATE, topic::COMMAND);
+    let mut report = node::run_transform(&scenario.settings(ROLE), args, &scenario, topics, stage)?;
     let c = controller.counters();
     report
         .counters

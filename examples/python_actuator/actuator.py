@@ -220,6 +220,10 @@ def main() -> int:
     signal.signal(signal.SIGTERM, on_term)
     signal.signal(signal.SIGINT, on_term)
     iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+    # The run's iceoryx2 domain, as every process of the pipeline uses it.
+    domain = os.environ.get("NBEAM_ICEORYX2_CONFIG")
+    if domain:
+        iox2.config.setup_global_config_from_file(iox2.FilePath.new(domain))
     node = (
         iox2.NodeBuilder.new()
         .name(iox2.NodeName.new("python-actuator"))

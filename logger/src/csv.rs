@@ -10,31 +10,54 @@ use nbeam_shared::record::StepRecord;
 
 pub const HEADER: &str = "seq,t,x1,x2,d,y,x1_hat,x2_hat,k1_hat,u_c,u,d_hat,s,s2";
 
-pub struct RecordWriter {
-    out: BufWriter<File>,
+/// A buffered CSV file that starts with its header line.
+pub(crate) struct CsvFile {
+    pub out: BufWriter<File>,
 }
 
-impl RecordWriter {
-    pub fn create(path: &Path) -> io::Result<RecordWriter> {
+impl CsvFile {
+    pub fn create(path: &Path, header: &str) -> io::Result<CsvFile> {
         let mut out = BufWriter::new(File::create(path)?);
-        writeln!(out, "{HEADER}")?;
-        Ok(RecordWriter { out })
-    }
-
-    pub fn write(&mut self, r: &StepRecord) -> io::Result<()> {
-        write!(self.out, "{}", r.seq)?;
-        for v in r.digest_fields() {
-            write!(self.out, ",{v:?}")?;
-        }
-        writeln!(self.out)
+        writeln!(out, "{header}")?;
+        Ok(CsvFile { out })
     }
 
     pub fn flush(&mut self) -> io::Result<()> {
         self.out.flush()
     }
 
-    pub fn finish(mut self) -> io::Result<()> {
+    /// Flush and sync: the rows are on disk.
+    pub fn finish(&mut self) -> io::Result<()> {
         self.out.flush()?;
         self.out.get_ref().sync_data()
+    }
+}
+
+pub struct RecordWriter {
+    file: CsvFile,
+}
+
+impl RecordWriter {
+    pub fn create(path: &Path) -> io::Result<RecordWriter> {
+        Ok(RecordWriter {
+            file: CsvFile::create(path, HEADER)?,
+        })
+    }
+
+    pub fn write(&mut self, r: &StepRecord) -> io::Result<()> {
+        let out = &mut self.file.out;
+        write!(out, "{}", r.seq)?;
+        for v in r.digest_fields() {
+            write!(out, ",{v:?}")?;
+        }
+        writeln!(out)
+    }
+
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.file.flush()
+    }
+
+    pub fn finish(mut self) -> io::Result<()> {
+        self.file.finish()
     }
 }

@@ -5,7 +5,7 @@
 //! (ERRATA 7), so each comes with its grid and with the grid-independent RMS
 //! `sqrt(Σ v_k² / N)`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use nbeam_shared::config::{ControllerKind, EstimatorKind, Scenario};
 use nbeam_shared::record::StepRecord;
@@ -114,7 +114,7 @@ impl Entry {
     }
 }
 
-#[derive(Clone, Copy, Debug, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Lemma1Check {
     /// Initial value of the sliding variable.
     pub initial: f64,
@@ -123,9 +123,30 @@ pub struct Lemma1Check {
     /// First time after which the variable stays within `sliding_band`.
     pub reached_at: Option<f64>,
     pub respected: bool,
+    /// It starts at zero: respected at t = 0 whatever follows.
+    #[serde(default)]
+    pub trivial: bool,
 }
 
-#[derive(Clone, Debug, Serialize, PartialEq)]
+impl Lemma1Check {
+    /// Lemma 1 holds on the sample grid when the variable is within the band
+    /// for good by the bound, give or take one period. A variable that starts
+    /// at zero (`V(0) = 0`, a zero bound) satisfies the Lemma trivially, at
+    /// t = 0: whether the discrete loop's chatter later leaves the band is
+    /// then told by `reached_at`, not by the Lemma.
+    fn judge(initial: f64, bound: f64, reached_at: Option<f64>, ts: f64) -> Lemma1Check {
+        let trivial = initial == 0.0;
+        Lemma1Check {
+            initial,
+            bound,
+            reached_at,
+            respected: trivial || reached_at.is_some_and(|t| t <= bound + ts),
+            trivial,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct K1Window {
     pub from: f64,
     pub to: f64,
@@ -133,14 +154,14 @@ pub struct K1Window {
     pub max_abs_error: f64,
 }
 
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Lemma1Report {
     pub s2: Option<Lemma1Check>,
     pub observer_s: Option<Lemma1Check>,
 }
 
 /// The run's metrics, as printed and as written to JSON.
-#[derive(Clone, Debug, Serialize, PartialEq)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Metrics {
     pub ts: f64,
     pub samples: u64,
@@ -269,14 +290,12 @@ impl MetricsAccumulator {
         entry: &Entry,
     ) -> Option<Lemma1Check> {
         lemma.map(|l| {
-            let bound = l.bound(0.0, 0.5 * initial * initial);
-            let reached_at = self.time_of(entry.stays_from());
-            Lemma1Check {
+            Lemma1Check::judge(
                 initial,
-                bound,
-                reached_at,
-                respected: reached_at.is_some_and(|t| t <= bound + self.spec.ts),
-            }
+                l.bound(0.0, 0.5 * initial * initial),
+                self.time_of(entry.stays_from()),
+                self.spec.ts,
+            )
         })
     }
 
@@ -382,5 +401,83 @@ mod tests {
             never.push(&record(x1, 0.0));
         }
         assert_eq!(never.finish().settling_time, None);
+    }
+
+    /// Lemma 1 with a bound of about 1.74 s from `s = ±1` (ϑ = 2, ξ = 0.5, γ = 0.6).
+    const LEMMA: Lemma1 = Lemma1 {
+        theta: 2.0,
+        xi: 0.5,
+        gamma: 0.6,
+    };
+
+    /// The Lemma 1 checks of a run whose `s` and `s2` both follow `signal`.
+    fn lemma_checks(signal: &[f64]) -> Lemma1Report {
+        let mut acc = MetricsAccumulator::new(MetricsSpec {
+            lemma_s2: Some(LEMMA),
+            lemma_observer: Some(LEMMA),
+            ..spec()
+        });
+        for &v in signal {
+            acc.push(&StepRecord {
+                s: v,
+                s2: v,
+                ..StepRecord::default()
+            });
+        }
+        acc.finish().lemma1
+    }
+
+    #[test]
+    fn lemma_1_is_respected_when_the_band_is_reached_for_good_by_the_bound() {
+        // Samples every 0.5 s, band 0.1: one period of slack past the bound.
+        let cases: [(&str, &[f64], Option<f64>, bool); 6] = [
+            (
+                "zero start, in the band throughout",
+                &[0.0, 0.05, -0.04, 0.0],
+                Some(0.0),
+                true,
+            ),
+            (
+                "reached before the bound",
+                &[1.0, 0.5, 0.05, 0.0, 0.0],
+                Some(1.0),
+                true,
+            ),
+            (
+                "reached within a period after the bound",
+                &[1.0, 0.5, 0.4, 0.2, 0.05, 0.0],
+                Some(2.0),
+                true,
+            ),
+            (
+                "reached after the bound",
+                &[1.0, 0.5, 0.4, 0.3, 0.2, 0.05, 0.0],
+                Some(2.5),
+                false,
+            ),
+            ("never reached", &[1.0, 0.5, 0.05, 0.2], None, false),
+            (
+                "zero start, then chatter wider than the band: trivially respected",
+                &[0.0, 0.2, 0.0, -0.15],
+                None,
+                true,
+            ),
+        ];
+        for (name, signal, reached_at, respected) in cases {
+            let report = lemma_checks(signal);
+            let initial = signal[0];
+            let want = Lemma1Check {
+                initial,
+                bound: LEMMA.bound(0.0, 0.5 * initial * initial),
+                reached_at,
+                respected,
+                trivial: initial == 0.0,
+            };
+            assert_eq!(report.observer_s, Some(want), "observer s: {name}");
+            assert_eq!(report.s2, Some(want), "s2: {name}");
+        }
+        assert_eq!(LEMMA.bound(0.0, 0.0), 0.0, "a zero start has a zero bound");
+        let bound = LEMMA.bound(0.0, 0.5);
+        assert!((1.7..1.8).contains(&bound), "{bound}");
     }
 }

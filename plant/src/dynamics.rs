@@ -10,20 +10,6 @@ pub fn derivative(c: &Coefficients, x: [f64; 2], u: f64, d: f64) -> [f64; 2] {
     [x[1], -c.k1 * x[0] - c.k2 * x[0] * x[0] * x[0] - c.g * u + d]
 }
 
-/// One classic RK4 step of size `h` from `t` with `u` held.
-#[inline]
-pub fn rk4_step(
-    c: &Coefficients,
-    dist: &Disturbance,
-    x: [f64; 2],
-    t: f64,
-    h: f64,
-    u: f64,
-) -> [f64; 2] {
-    let d = [dist.at(t), dist.at(t + 0.5 * h), dist.at(t + h)];
-    rk4_with(c, x, h, u, d)
-}
-
 /// The RK4 step given the disturbance at the step's start, middle and end.
 #[inline]
 fn rk4_with(c: &Coefficients, x: [f64; 2], h: f64, u: f64, [d0, dm, d1]: [f64; 3]) -> [f64; 2] {

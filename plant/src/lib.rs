@@ -4,7 +4,6 @@
 
 pub mod disturbance;
 pub mod dynamics;
-pub mod galerkin;
 pub mod noise;
 pub mod process;
 pub mod saturation;

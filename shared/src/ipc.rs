@@ -14,6 +14,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::EventActivation;
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::waitset::WaitSetRunResult;
 
@@ -69,6 +72,31 @@ impl Delivery {
     }
 }
 
+/// What kind of transport failure it was, where a caller branches on it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IpcErrorKind {
+    /// The two sides of a service disagree on the sample type.
+    IncompatibleTypes,
+    /// The two sides disagree on overflow (the delivery of the clock mode).
+    IncompatibleOverflow,
+    Other,
+}
+
+impl From<&PublishSubscribeOpenOrCreateError> for IpcErrorKind {
+    fn from(e: &PublishSubscribeOpenOrCreateError) -> IpcErrorKind {
+        use PublishSubscribeOpenError as Open;
+        match e {
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                Open::IncompatibleTypes,
+            ) => IpcErrorKind::IncompatibleTypes,
+            PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                Open::IncompatibleOverflowBehavior,
+            ) => IpcErrorKind::IncompatibleOverflow,
+            _ => IpcErrorKind::Other,
+        }
+    }
+}
+
 /// A transport failure, naming the service and what was being done.
 #[derive(Debug, thiserror::Error)]
 #[error("service {service}: {action}: {detail}")]
@@ -76,18 +104,23 @@ pub struct IpcError {
     pub service: String,
     pub action: &'static str,
     pub detail: String,
-    /// iceoryx2 reported that the two sides disagree on the sample type.
-    pub incompatible_type: bool,
+    pub kind: IpcErrorKind,
 }
 
 impl IpcError {
-    fn new(service: &str, action: &'static str, detail: impl Debug) -> IpcError {
-        let detail = format!("{detail:?}");
+    pub fn new(service: &str, action: &'static str, detail: impl Debug) -> IpcError {
         IpcError {
             service: service.to_string(),
             action,
-            incompatible_type: detail.contains("IncompatibleTypes"),
-            detail,
+            detail: format!("{detail:?}"),
+            kind: IpcErrorKind::Other,
+        }
+    }
+
+    fn opening(service: &str, e: PublishSubscribeOpenOrCreateError) -> IpcError {
+        IpcError {
+            kind: IpcErrorKind::from(&e),
+            ..IpcError::new(service, "open publish-subscribe service", e)
         }
     }
 }
@@ -103,20 +136,57 @@ fn service_name(prefix: &str, topic: &str) -> Result<(String, ServiceName), IpcE
     Ok((text, name))
 }
 
-/// Quiet iceoryx2's own logging unless the user asks for it
-/// (`IOX2_LOG_LEVEL`): by default every process warns that it loaded no
-/// config file.
-pub fn quiet_logging() {
-    set_log_level_from_env_or(LogLevel::Error);
+/// An iceoryx2 config file for every process of a run (the supervisor's
+/// children inherit it): its own `[global] prefix` and `root-path` make a
+/// separate iceoryx2 domain, so several users' pipelines, or several test
+/// suites, share one machine without seeing each other's services.
+pub const DOMAIN_ENV: &str = "NBEAM_ICEORYX2_CONFIG";
+
+/// Why the domain's config could not be loaded.
+#[derive(Debug, thiserror::Error)]
+#[error("{DOMAIN_ENV}={path}: {detail} (point it at an iceoryx2 TOML config file, or unset it for the default domain)")]
+pub struct DomainError {
+    pub path: String,
+    pub detail: String,
 }
 
-/// A node named after the process's role.
-pub fn node(role: &str) -> Result<Node<Ipc>, IpcError> {
-    let name = NodeName::new(role).map_err(|e| IpcError::new(role, "invalid node name", e))?;
+/// Load the domain named by [`DOMAIN_ENV`], if set, as the global config;
+/// without it iceoryx2 looks up its config as usual.
+pub fn load_domain() -> Result<(), DomainError> {
+    let Ok(path) = std::env::var(DOMAIN_ENV) else {
+        return Ok(());
+    };
+    let error = |detail: String| DomainError {
+        path: path.clone(),
+        detail,
+    };
+    let file =
+        FilePath::new(path.as_bytes()).map_err(|e| error(format!("not a file path: {e:?}")))?;
+    Config::setup_global_config_from_file(&file)
+        .map(|_| ())
+        .map_err(|e| error(format!("{e:?}")))
+}
+
+/// Quiet iceoryx2's own logging unless the user asks for it
+/// (`IOX2_LOG_LEVEL`): by default every process warns that it loaded no
+/// config file. Then load the run's domain; a process that cannot use it
+/// must not run in another one, so it stops with the configuration status.
+pub fn quiet_logging() {
+    set_log_level_from_env_or(LogLevel::Error);
+    if let Err(e) = load_domain() {
+        eprintln!("{e}");
+        std::process::exit(i32::from(crate::exit::Exit::Config.code()));
+    }
+}
+
+/// A node named after the process's role (or a tool's name).
+pub fn node(name: impl AsRef<str>) -> Result<Node<Ipc>, IpcError> {
+    let text = name.as_ref();
+    let name = NodeName::new(text).map_err(|e| IpcError::new(text, "invalid node name", e))?;
     NodeBuilder::new()
         .name(&name)
         .create::<Ipc>()
-        .map_err(|e| IpcError::new(role, "create node", e))
+        .map_err(|e| IpcError::new(text, "create node", e))
 }
 
 /// The publish-subscribe half of a topic.
@@ -137,7 +207,7 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .enable_safe_overflow(delivery == Delivery::Overwrite)
         .max_nodes(limits::MAX_NODES)
         .open_or_create()
-        .map_err(|e| IpcError::new(&text, "open publish-subscribe service", e))?;
+        .map_err(|e| IpcError::opening(&text, e))?;
     Ok((text, service))
 }
 

@@ -3,16 +3,19 @@
 //! power used by every terminal sliding law, Lemma 1's bound, and the records
 //! that pass between stages.
 
-pub mod alloc_count;
 pub mod clock;
 pub mod config;
 pub mod digest;
+pub mod exit;
+pub mod galerkin;
 pub mod ipc;
+pub mod json;
 pub mod lemma;
 pub mod math;
 pub mod model;
 pub mod node;
 pub mod record;
+pub mod role;
 pub mod rt;
 pub mod samples;
 pub mod wait;
@@ -22,3 +25,4 @@ pub use digest::TrajectoryDigest;
 pub use lemma::Lemma1;
 pub use math::{sgn, sig};
 pub use model::{Coefficients, NominalModel};
+pub use role::Role;

@@ -298,7 +298,7 @@ mod tests {
 
     #[test]
     fn readme_table_matches_the_layout() {
-        let readme = include_str!("../../README.md");
+        let readme = include_str!("../../docs/pipeline.md");
         for (name, size, fields) in layouts() {
             assert!(
                 readme.contains(&format!("`{name}` ({size} bytes")),

@@ -9,30 +9,24 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::clock::{monotonic_ns, sleep_until_ns};
-use crate::config::{Scenario, WaitStrategy, DEFAULT_PREWAKE_US, DEFAULT_SPIN_US};
+use crate::config::WaitStrategy;
 use crate::ipc::{self, Ipc, IpcError, Wake};
 
 /// Polls between checks for SIGTERM/SIGINT while spinning.
 const SPINS_PER_SIGNAL_CHECK: u32 = 1 << 12;
 
+/// How a process waits for its next input (a role's is resolved once, in
+/// [`crate::config::RoleSettings`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WaitPolicy {
     pub strategy: WaitStrategy,
+    /// Hybrid: wake this long before the input is due.
     pub prewake_ns: u64,
+    /// Hybrid: poll at most this long before blocking.
     pub spin_ns: u64,
 }
 
 impl WaitPolicy {
-    pub fn for_role(scenario: &Scenario, role: &str) -> WaitPolicy {
-        let cfg = scenario.processes.get(role);
-        let us = |v: Option<f64>, d: f64| (v.unwrap_or(d) * 1000.0) as u64;
-        WaitPolicy {
-            strategy: scenario.wait_strategy(role),
-            prewake_ns: us(cfg.and_then(|c| c.prewake_us), DEFAULT_PREWAKE_US),
-            spin_ns: us(cfg.and_then(|c| c.spin_us), DEFAULT_SPIN_US),
-        }
-    }
-
     pub fn event() -> WaitPolicy {
         WaitPolicy {
             strategy: WaitStrategy::Event,

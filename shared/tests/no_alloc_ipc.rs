@@ -2,7 +2,7 @@
 //! publish, poll, receive, drain.
 //! A counting global allocator sees every allocation of this test binary.
 
-use nbeam_shared::alloc_count::{allocations, Counting};
+use nbeam_testkit::alloc_count::{allocations, Counting};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;

@@ -92,13 +92,8 @@ impl ClosedLoop {
     }
 }
 
-/// The state after the last period.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
-pub struct FinalState {
-    pub x1: f64,
-    pub x2: f64,
-    pub k1_hat: f64,
-}
+/// The state after the last period, as the logger reports it too.
+pub use nbeam_logger::process::FinalState;
 
 /// Everything a run reports.
 #[derive(Clone, Debug)]

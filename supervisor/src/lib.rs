@@ -5,7 +5,6 @@
 pub mod inproc;
 pub mod node_dispatch;
 pub mod pipeline;
-pub mod report;
 pub mod scenarios;
 pub mod summary;
 
@@ -14,11 +13,5 @@ use nbeam_shared::{Coefficients, Scenario};
 /// The coefficients the plant and the nominal model use: stated, or computed
 /// from beam parameters by (44)-(46).
 pub fn coefficients(scenario: &Scenario) -> Coefficients {
-    match &scenario.model.beam {
-        Some(beam) => nbeam_plant::galerkin::coefficients(beam),
-        None => scenario
-            .model
-            .stated_coefficients()
-            .unwrap_or(Coefficients::PAPER),
-    }
+    scenario.model.coefficients()
 }

@@ -8,10 +8,11 @@ use clap::{Parser, Subcommand};
 use serde_json::json;
 
 use nbeam_shared::config::ClockMode;
+use nbeam_shared::Role;
 use nbeam_shared::{ConfigError, Scenario};
-use nbeam_supervisor::node_dispatch::{self, NodeRole};
+use nbeam_supervisor::node_dispatch;
 use nbeam_supervisor::scenarios::{self, TABLE2};
-use nbeam_supervisor::{inproc, pipeline, report, summary};
+use nbeam_supervisor::{inproc, pipeline, summary};
 
 /// Prescribed-time vibration control of a nanobeam: run the multi-process
 /// pipeline, simulate in-process, compare with the paper.
@@ -74,7 +75,7 @@ enum Command {
     #[command(hide = true)]
     Node {
         #[arg(value_enum)]
-        role: NodeRole,
+        role: Role,
         #[command(flatten)]
         args: nbeam_shared::node::NodeArgs,
     },
@@ -108,11 +109,6 @@ enum Mode {
     Realtime,
     Lockstep,
 }
-
-/// Exit status for a configuration error.
-const EXIT_CONFIG: u8 = 2;
-/// Exit status for any other failure.
-const EXIT_FAILURE: u8 = 1;
 
 fn load(config: Option<&PathBuf>) -> Result<Scenario, ConfigError> {
     match config {
@@ -171,7 +167,7 @@ fn simulate(
         };
         write("scenario.toml", scenario.to_toml_string())?;
         write("summary.json", serde_json::to_string_pretty(&json)?)?;
-        let r = nbeam_supervisor::report::generate(&dir)?;
+        let r = nbeam_report::generate(&dir)?;
         if !json_out {
             println!("  report {}", r.index.display());
         }
@@ -180,14 +176,17 @@ fn simulate(
 }
 
 fn report(run_dir: &std::path::Path) -> anyhow::Result<()> {
-    let r = nbeam_supervisor::report::generate(run_dir)?;
+    let r = nbeam_report::generate(run_dir)?;
     for n in &r.notes {
         eprintln!("supervisor: note: {n}");
     }
     for f in &r.figures {
         println!(
             "{}",
-            run_dir.join(report::FIGURES_DIR).join(&f.file).display()
+            run_dir
+                .join(nbeam_report::FIGURES_DIR)
+                .join(&f.file)
+                .display()
         );
     }
     println!("{}", r.index.display());
@@ -195,7 +194,7 @@ fn report(run_dir: &std::path::Path) -> anyhow::Result<()> {
 }
 
 fn export(run_dir: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::Result<()> {
-    let e = report::export::export_csv(run_dir, out)?;
+    let e = nbeam_report::export::export_csv(run_dir, out)?;
     if let Some(why) = &e.truncated {
         eprintln!(
             "supervisor: note: {}: {why}",
@@ -339,7 +338,7 @@ fn run(
     out: PathBuf,
     json_out: bool,
     report: bool,
-) -> anyhow::Result<u8> {
+) -> anyhow::Result<nbeam_shared::exit::Exit> {
     use std::io::IsTerminal;
     let scenario = load(config.as_ref())?;
     let options = pipeline::RunOptions {
@@ -353,14 +352,14 @@ fn run(
     };
     let outcome = pipeline::run(&scenario, &options)?;
     if json_out {
-        println!("{}", outcome.summary);
+        println!("{}", outcome.summary.to_json()?);
     } else {
-        print!("{}", pipeline::summary::text(&outcome));
+        print!("{}", nbeam_report::summary::text(&outcome.summary));
     }
-    if let (true, Some(dir)) = (report, outcome.summary["run_dir"].as_str()) {
+    if let (true, Some(dir)) = (report, outcome.summary.run_dir.as_deref()) {
         // The run is recorded whether or not its figures can be drawn, so a
         // failed report is a warning, not the run's exit status.
-        match nbeam_supervisor::report::generate(std::path::Path::new(dir)) {
+        match nbeam_report::generate(std::path::Path::new(dir)) {
             Ok(r) if !json_out => println!("  report {}", r.index.display()),
             Ok(_) => {}
             Err(e) => eprintln!(
@@ -405,7 +404,7 @@ fn main() -> ExitCode {
             json,
             no_report,
         } => match run(config, mode, duration, out, json, !no_report) {
-            Ok(code) => return ExitCode::from(code),
+            Ok(code) => return code.into(),
             Err(e) => Err(e),
         },
         Command::Simulate {
@@ -423,11 +422,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("supervisor: {err:#}");
-            if err.downcast_ref::<ConfigError>().is_some() {
-                ExitCode::from(EXIT_CONFIG)
-            } else {
-                ExitCode::from(EXIT_FAILURE)
-            }
+            pipeline::exit_status(&err).into()
         }
     }
 }

@@ -8,43 +8,28 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+use nbeam_shared::exit::Exit;
 use nbeam_shared::node::{exit_with, NodeArgs};
-
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-pub enum NodeRole {
-    Plant,
-    Estimator,
-    Controller,
-    Logger,
-}
+use nbeam_shared::Role;
 
 #[derive(Parser)]
 #[command(name = "node")]
 struct NodeCommand {
     #[arg(value_enum)]
-    role: NodeRole,
+    role: Role,
     #[command(flatten)]
     args: NodeArgs,
 }
 
 /// Run `role` as a pipeline process and return its exit status.
-pub fn run_role(role: NodeRole, args: &NodeArgs) -> ExitCode {
-    let (name, result) = match role {
-        NodeRole::Plant => (nbeam_plant::process::ROLE, nbeam_plant::process::run(args)),
-        NodeRole::Estimator => (
-            nbeam_estimator::process::ROLE,
-            nbeam_estimator::process::run(args),
-        ),
-        NodeRole::Controller => (
-            nbeam_controller::process::ROLE,
-            nbeam_controller::process::run(args),
-        ),
-        NodeRole::Logger => (
-            nbeam_logger::process::ROLE,
-            nbeam_logger::process::run(args),
-        ),
+pub fn run_role(role: Role, args: &NodeArgs) -> ExitCode {
+    let result = match role {
+        Role::Plant => nbeam_plant::process::run(args),
+        Role::Estimator => nbeam_estimator::process::run(args),
+        Role::Controller => nbeam_controller::process::run(args),
+        Role::Logger => nbeam_logger::process::run(args),
     };
-    exit_with(name, result)
+    exit_with(role, result)
 }
 
 /// If this process was started as `<exe> node <role> ...`, run the role and
@@ -60,7 +45,7 @@ pub fn dispatch_from_env() -> Option<ExitCode> {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
-            return Some(ExitCode::from(2));
+            return Some(Exit::Config.into());
         }
     };
     Some(run_role(cmd.role, &cmd.args))

@@ -3,29 +3,46 @@
 use serde::Serialize;
 use serde_json::{json, Value};
 
+use nbeam_report::summary::Counters;
+use nbeam_report::RunSummary;
 use nbeam_shared::Scenario;
 
 use crate::inproc::RunOutcome;
 use crate::scenarios::PaperRow;
 
-/// The JSON object of one run.
-pub fn run_json(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> Value {
-    json!({
-        "scenario": scenario.name,
-        "mode": mode,
-        "ts": scenario.timing.ts,
-        "duration": scenario.timing.duration,
-        "steps": outcome.steps,
-        "metrics": outcome.metrics,
-        "final": outcome.final_state,
-        "trajectory_digest": outcome.digest.hex(),
-        "counters": {
-            "plant_saturated": outcome.plant.saturated,
-            "plant_non_finite_replaced": outcome.plant.non_finite_replaced,
-            "controller_singularity_floored": outcome.controller.singularity_floored,
-            "controller_non_finite_replaced": outcome.controller.non_finite_replaced,
+/// The summary of one in-process run: the same type as a pipeline run's,
+/// without the pipeline's sections.
+pub fn run_summary(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> RunSummary {
+    RunSummary {
+        scenario: scenario.name.clone(),
+        mode: mode.to_string(),
+        ts: scenario.timing.ts,
+        duration: scenario.timing.duration,
+        steps: Some(outcome.steps),
+        metrics: Some(outcome.metrics.clone()),
+        final_state: Some(outcome.final_state),
+        trajectory_digest: Some(outcome.digest.hex()),
+        counters: Counters {
+            plant_saturated: Some(outcome.plant.saturated),
+            plant_non_finite_replaced: Some(outcome.plant.non_finite_replaced),
+            controller_singularity_floored: Some(outcome.controller.singularity_floored),
+            controller_non_finite_replaced: Some(outcome.controller.non_finite_replaced),
         },
-    })
+        pipeline: None,
+        processes: None,
+        cpu: None,
+        ending: None,
+        run_dir: None,
+        prefix: None,
+        stale_nodes_cleaned: None,
+        restarts: None,
+    }
+}
+
+/// The JSON object of one run (keys sorted, as a JSON value keeps them).
+pub fn run_json(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> Value {
+    serde_json::to_value(run_summary(scenario, mode, outcome))
+        .expect("a run summary always serialises")
 }
 
 fn opt(v: Option<f64>, prec: usize) -> String {
@@ -65,11 +82,7 @@ pub fn run_text(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> String
         m.ey_rms,
         opt(m.ex_rms, 5)
     ));
-    line(format!(
-        "  t_s = {} s; {}",
-        opt(m.settling_time, 3),
-        m.settling_definition
-    ));
+    line(nbeam_report::summary::settling_line(Some(m)));
     for (name, check) in [("s2", &m.lemma1.s2), ("observer s", &m.lemma1.observer_s)] {
         if let Some(c) = check {
             line(format!(
@@ -78,10 +91,10 @@ pub fn run_text(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> String
                 c.bound,
                 scenario.metrics.sliding_band,
                 opt(c.reached_at, 3),
-                if c.respected {
-                    "respected"
-                } else {
-                    "NOT respected"
+                match (c.trivial, c.respected) {
+                    (true, _) => "respected (trivially: it starts at 0)",
+                    (false, true) => "respected",
+                    (false, false) => "NOT respected",
                 }
             ));
         }

@@ -16,37 +16,22 @@ fn workspace() -> PathBuf {
         .to_path_buf()
 }
 
-/// The interpreter with the iceoryx2 package: `NBEAM_PYTHON`, the `.venv`
-/// that `.ci/run` makes, or `python3`. `None` only when no Python exists.
+/// The interpreter with the iceoryx2 package (the checkout's `.venv`, made
+/// on first use); `None` only when the machine has no Python.
 fn python() -> Option<String> {
-    let venv = workspace().join(".venv/bin/python");
-    let candidates = [
-        std::env::var("NBEAM_PYTHON").ok(),
-        venv.is_file().then(|| venv.display().to_string()),
-        Some("python3".to_string()),
-    ];
-    let found = candidates.into_iter().flatten().find(|p| {
-        Command::new(p)
-            .arg("--version")
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .status()
-            .is_ok_and(|s| s.success())
-    })?;
-    let import = Command::new(&found)
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .expect("python runs");
-    assert!(
-        import.status.success(),
-        "{found} lacks the iceoryx2 package: run .ci/run, or `{found} -m pip install iceoryx2==0.10.0` ({})",
-        String::from_utf8_lossy(&import.stderr)
-    );
-    Some(found)
+    nbeam_testkit::python::interpreter(&workspace())
+}
+
+/// The supervisor in this test binary's iceoryx2 domain (the actuator
+/// loads it too, from the same variable).
+fn supervisor_command() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
+    nbeam_testkit::Domain::shared().isolate(&mut cmd);
+    cmd
 }
 
 fn run(python: &str, config: &Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+    supervisor_command()
         .arg("run")
         .arg(config)
         .args(args)
@@ -57,7 +42,7 @@ fn run(python: &str, config: &Path, args: &[&str]) -> std::process::Output {
 }
 
 fn check(python: &str, config: &Path, out: &str) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+    supervisor_command()
         .arg("check")
         .arg(config)
         .args(["--out", out])
@@ -195,7 +180,7 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     let _machine = exclusive();
     let scratch = Scratch::new("actuator-stall");
     let config = workspace().join("configs/python-actuator.toml");
-    let child = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+    let child = supervisor_command()
         .arg("run")
         .arg(&config)
         .args([

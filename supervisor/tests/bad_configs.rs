@@ -217,8 +217,9 @@ fn scratch() -> PathBuf {
 }
 
 fn simulate(path: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_supervisor"))
-        .arg("simulate")
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
+    nbeam_testkit::Domain::shared().isolate(&mut cmd);
+    cmd.arg("simulate")
         .arg(path)
         .output()
         .expect("supervisor runs")

@@ -5,8 +5,9 @@ use std::process::Command;
 use serde_json::Value;
 
 fn supervisor(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_supervisor"))
-        .args(args)
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
+    nbeam_testkit::Domain::shared().isolate(&mut cmd);
+    cmd.args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .expect("supervisor runs")
@@ -94,4 +95,36 @@ fn a_config_error_exits_2_and_names_file_and_key() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent.toml"));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A plant command that fails before it opens its services (a Python
+/// without the iceoryx2 package, a missing driver library) is a failed
+/// process: exit status 3, naming the plant and quoting its log.
+#[test]
+fn a_plant_that_exits_before_opening_its_services_fails_the_run_with_status_3() {
+    let dir = std::env::temp_dir().join(format!("nbeam-early-exit-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let base = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/paper-7.2-tsmc-saturated.toml"
+    ))
+    .expect("paper config");
+    let config = dir.join("early-exit.toml");
+    let text = format!(
+        "{base}\n[processes.plant]\ncommand = [\"sh\", \"-c\", \"echo 'ModuleNotFoundError: iceoryx2' >&2; exit 1\"]\n"
+    );
+    std::fs::write(&config, text).expect("write config");
+    let out = supervisor(&[
+        "run",
+        config.to_str().expect("utf-8"),
+        "--mode",
+        "lockstep",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "stderr: {err}");
+    assert!(err.contains("plant"), "{err}");
+    assert!(err.contains("ModuleNotFoundError: iceoryx2"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -70,7 +70,7 @@ impl Run {
     fn start(scratch: &Scratch, tag: &str, args: &[&str]) -> Run {
         let stdout = scratch.0.join(format!("{tag}.json"));
         let stderr = scratch.0.join(format!("{tag}.stderr"));
-        let child = Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        let child = common::supervisor_command()
             .arg("run")
             .args(args)
             .args(["--json", "--no-report", "--out", scratch.path()])

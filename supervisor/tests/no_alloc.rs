@@ -2,7 +2,7 @@
 //! in-process closed loop, and the transport calls a process makes per period.
 //! A counting global allocator sees every allocation of this test binary.
 
-use nbeam_shared::alloc_count::{allocations, Counting};
+use nbeam_testkit::alloc_count::{allocations, Counting};
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;

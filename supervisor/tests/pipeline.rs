@@ -156,6 +156,59 @@ fn two_pipelines_at_once_do_not_see_each_other() {
     }
 }
 
+/// Two checkouts' suites on one machine: each suite's pipelines live in an
+/// iceoryx2 domain of their own (prefix and root), so each sees only its own
+/// services and its leftover check only its own files, while the other runs.
+#[test]
+fn two_suites_in_their_own_domains_run_at_once_and_each_cleans_up() {
+    let scratch = Scratch::new("domains");
+    let domains = [
+        nbeam_testkit::Domain::new("a"),
+        nbeam_testkit::Domain::new("b"),
+    ];
+    let before: Vec<_> = domains.iter().map(|d| d.run_entries()).collect();
+    let expected =
+        json_of(&supervisor(&["simulate", PAPER[0], "--json"]))["trajectory_digest"].clone();
+    let children: Vec<_> = domains
+        .iter()
+        .map(|d| {
+            let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_supervisor"));
+            d.isolate(&mut cmd)
+                .args([
+                    "run",
+                    PAPER[0],
+                    "--mode",
+                    "lockstep",
+                    "--json",
+                    "--out",
+                    scratch.path(),
+                ])
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .expect("spawn supervisor")
+        })
+        .collect();
+    let summaries: Vec<Value> = children
+        .into_iter()
+        .map(|c| json_of(&c.wait_with_output().expect("wait")))
+        .collect();
+    for (s, (d, before)) in summaries.iter().zip(domains.iter().zip(&before)) {
+        assert_eq!(s["trajectory_digest"], expected, "{}", d.prefix);
+        assert_eq!(s["pipeline"]["samples_lost"], 0);
+        assert_eq!(s["ending"]["kind"], "completed", "{s:#}");
+        let after = d.run_entries();
+        let left: Vec<_> = after.difference(before).collect();
+        assert!(left.is_empty(), "{} left behind: {left:?}", d.prefix);
+        assert!(
+            after.iter().all(|e| !e.contains("iox2_")),
+            "{} sees files of the default domain: {after:?}",
+            d.prefix
+        );
+    }
+}
+
 /// The logger's two ways of waiting (`poll`, the real-time default, opens no
 /// listeners; `event` wakes on every sample, the lockstep default) each
 /// record every period in the other's mode too.

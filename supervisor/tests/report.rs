@@ -265,7 +265,7 @@ fn logger_pid(out: &Path) -> Option<i32> {
 fn a_killed_logger_leaves_every_flushed_chunk_readable() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-kill");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_supervisor"))
+    let child = common::supervisor_command()
         .args([
             "run",
             "../configs/paper-7.3-adaptive.toml",

@@ -1,20 +1,24 @@
 //! `tuner`: particle swarm optimisation of a scenario's gains.
 
 mod interrupt;
+mod progress;
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 
-use nbeam_supervisor::node_dispatch::{run_role, NodeRole};
-use nbeam_tuner::output::{self, HistoryWriter, RunInfo};
-use nbeam_tuner::tune::{Event, Options, TrialMode};
-use nbeam_tuner::{LoadError, TuningFile};
+use nbeam_shared::exit::Exit;
+use nbeam_shared::Role;
+use nbeam_supervisor::node_dispatch::run_role;
+use nbeam_tuner::output::{self, HistoryWriter, OutputError, RunInfo};
+use nbeam_tuner::tune::{Event, Options, Report, TrialMode, TrialRow};
+use nbeam_tuner::{LoadError, Plan, TuningFile};
+
+use progress::Progress;
 
 /// Tune a scenario's observer and controller gains by particle swarm
 /// optimisation, with the stabilisation time as the cost.
@@ -59,7 +63,7 @@ enum Hidden {
     #[command(hide = true)]
     Node {
         #[arg(value_enum)]
-        role: NodeRole,
+        role: Role,
         #[command(flatten)]
         args: nbeam_shared::node::NodeArgs,
     },
@@ -70,9 +74,6 @@ enum Mode {
     Inproc,
     Pipeline,
 }
-
-const EXIT_CONFIG: u8 = 2;
-const EXIT_INTERRUPTED: u8 = 130;
 
 fn load(cli: &Cli) -> Result<TuningFile, LoadError> {
     let mut file = match &cli.config {
@@ -94,77 +95,25 @@ fn load(cli: &Cli) -> Result<TuningFile, LoadError> {
     Ok(file)
 }
 
-fn progress_bar(generations: u32) -> ProgressBar {
-    let bar = ProgressBar::new(u64::from(generations));
-    bar.set_style(
-        ProgressStyle::with_template("{bar:30} generation {pos}/{len}  {msg}  [{elapsed}]")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar
-}
-
-fn run(cli: Cli) -> anyhow::Result<u8> {
+fn run(cli: Cli) -> anyhow::Result<Exit> {
     let file = load(&cli)?;
     let plan = file.plan()?;
-    let mode = match cli.mode {
-        Mode::Inproc => TrialMode::Inproc,
-        Mode::Pipeline => TrialMode::Pipeline {
-            jobs: cli.jobs.map_or(1, usize::from),
-        },
-    };
-    if let (Mode::Inproc, Some(j)) = (cli.mode, cli.jobs) {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(usize::from(j))
-            .build_global()
-            .context("setting up the trial threads (--jobs)")?;
-    }
-    if cli.mode == Mode::Pipeline {
-        // The pipeline library's watcher takes SIGINT through iceoryx2, whose
-        // handler is installed on first use and replaces any other; using it
-        // now lets ours be installed after it, and chain to it.
-        nbeam_shared::ipc::quiet_logging();
-        let n = nbeam_shared::ipc::node("tuner").context("creating an iceoryx2 node")?;
-        let _ = n.wait(Duration::ZERO);
-    }
+    let mode = trial_mode(&cli);
+    prepare_trials(&cli)?;
     interrupt::install().context("installing the SIGINT/SIGTERM handler")?;
-
-    let dir = nbeam_supervisor::pipeline::run_dir::create(
-        &cli.out,
-        &format!("tune-{}", file.scenario.name),
-    )
-    .with_context(|| {
-        format!(
-            "creating the tuning directory under {} (--out)",
-            cli.out.display()
-        )
-    })?;
-    let history_path = dir.join("history.csv");
-    let best_path = dir.join("best.toml");
-    let mut history = HistoryWriter::create(&history_path, &plan.space)?;
-
+    let dir = tuning_dir(&cli, &file)?;
+    let mut written = Written::create(&dir, &plan)?;
     let show = !cli.json && std::io::stderr().is_terminal();
-    let bar = show.then(|| progress_bar(plan.settings.generations));
-    if let Some(bar) = &bar {
-        bar.println(format!("{}: {plan}", file.origin));
-    }
+    let mut progress = Progress::new(show, plan.settings.generations);
+    progress.note(&format!("{}: {plan}", file.origin));
     let options = Options {
         mode: mode.clone(),
         dir: dir.clone(),
         keep_trials: cli.keep_trials,
         stop: Some(&interrupt::STOP),
     };
-    let mut write_error: Option<anyhow::Error> = None;
-    let mut stop_noted = false;
     let report = nbeam_tuner::tune(&file, &plan, &options, &mut |event| match event {
-        Event::Baseline(row) => {
-            if let Some(bar) = &bar {
-                bar.println(format!(
-                    "scenario's own gains: cost {:.4} ({})",
-                    row.evaluation.cost,
-                    row.evaluation.status.as_str()
-                ));
-            }
-        }
+        Event::Baseline(row) => progress.baseline(row),
         Event::Generation {
             index,
             rows,
@@ -173,88 +122,164 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             trials,
             elapsed_s,
         } => {
-            if write_error.is_none() {
-                let written = history
-                    .append(rows)
-                    .map_err(anyhow::Error::from)
-                    .and_then(|()| {
-                        if improved {
-                            let text = output::best_toml(&file, &plan, best)?;
-                            output::write_atomic(&best_path, &text)?;
-                        }
-                        Ok(())
-                    });
-                if let Err(e) = written {
-                    write_error = Some(e);
-                    interrupt::STOP.store(true, std::sync::atomic::Ordering::SeqCst);
-                }
-            }
-            if let Some(bar) = &bar {
-                let mean =
-                    rows.iter().map(|r| r.evaluation.cost).sum::<f64>() / rows.len().max(1) as f64;
-                bar.set_position(u64::from(index) + 1);
-                bar.set_message(format!(
-                    "best {:.4}  mean {:.4}  {:.1} trials/s",
-                    best.evaluation.cost,
-                    mean,
-                    trials as f64 / elapsed_s.max(1e-9)
-                ));
-                if interrupt::requested() && !stop_noted {
-                    stop_noted = true;
-                    bar.println("stopping after this generation (Ctrl-C again to abandon it)");
-                }
-            }
+            written.generation(&file, &plan, rows, improved.then_some(best));
+            let done = progress::Generation {
+                index,
+                rows,
+                best,
+                trials,
+                elapsed_s,
+            };
+            progress.generation(&done, interrupt::requested());
         }
     })?;
-    if let Some(bar) = &bar {
-        bar.finish_and_clear();
-    }
-    if let Some(e) = write_error {
-        return Err(e);
-    }
+    progress.finish();
+    written.check()?;
     if let Some(best) = &report.best {
-        let text = output::best_toml(&file, &plan, best)?;
-        output::write_atomic(&best_path, &text)?;
+        written.best(&file, &plan, best)?;
     }
+    let summary = write_results(&file, &plan, &report, &mode, &dir)?;
+    print_summary(&cli, &summary, &report);
+    Ok(if report.interrupted() || interrupt::requested() {
+        Exit::Interrupted
+    } else {
+        Exit::Success
+    })
+}
+
+fn trial_mode(cli: &Cli) -> TrialMode {
+    match cli.mode {
+        Mode::Inproc => TrialMode::Inproc,
+        Mode::Pipeline => TrialMode::Pipeline {
+            jobs: cli.jobs.map_or(1, usize::from),
+        },
+    }
+}
+
+/// The thread pool of in-process trials, or iceoryx2 for pipeline trials.
+fn prepare_trials(cli: &Cli) -> anyhow::Result<()> {
+    match (cli.mode, cli.jobs) {
+        (Mode::Inproc, Some(j)) => rayon::ThreadPoolBuilder::new()
+            .num_threads(usize::from(j))
+            .build_global()
+            .context("setting up the trial threads (--jobs)")?,
+        (Mode::Inproc, None) => {}
+        (Mode::Pipeline, _) => {
+            // The pipeline library's watcher takes SIGINT through iceoryx2, whose
+            // handler is installed on first use and replaces any other; using it
+            // now lets ours be installed after it, and chain to it.
+            nbeam_shared::ipc::quiet_logging();
+            let n = nbeam_shared::ipc::node("tuner").context("creating an iceoryx2 node")?;
+            let _ = n.wait(Duration::ZERO);
+        }
+    }
+    Ok(())
+}
+
+fn tuning_dir(cli: &Cli, file: &TuningFile) -> anyhow::Result<PathBuf> {
+    nbeam_supervisor::pipeline::run_dir::create(&cli.out, &format!("tune-{}", file.scenario.name))
+        .with_context(|| {
+            format!(
+                "creating the tuning directory under {} (--out)",
+                cli.out.display()
+            )
+        })
+}
+
+/// `history.csv` and `best.toml`, written as each generation ends.
+struct Written {
+    history: HistoryWriter,
+    best_path: PathBuf,
+    /// The first failure to write; the tuning stops after it.
+    error: Option<anyhow::Error>,
+}
+
+impl Written {
+    fn create(dir: &Path, plan: &Plan) -> Result<Written, OutputError> {
+        Ok(Written {
+            history: HistoryWriter::create(&dir.join("history.csv"), &plan.space)?,
+            best_path: dir.join("best.toml"),
+            error: None,
+        })
+    }
+
+    /// Append a generation's rows, and its best if it improved.
+    fn generation(
+        &mut self,
+        file: &TuningFile,
+        plan: &Plan,
+        rows: &[TrialRow],
+        improved: Option<&TrialRow>,
+    ) {
+        if self.error.is_some() {
+            return;
+        }
+        let written = self.history.append(rows).and_then(|()| match improved {
+            Some(best) => self.best(file, plan, best),
+            None => Ok(()),
+        });
+        if let Err(e) = written {
+            self.error = Some(e.into());
+            interrupt::STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+
+    fn best(&self, file: &TuningFile, plan: &Plan, best: &TrialRow) -> Result<(), OutputError> {
+        let text = output::best_toml(file, plan, best)?;
+        output::write_atomic(&self.best_path, &text)
+    }
+
+    /// The failure that stopped the tuning, if one did.
+    fn check(&mut self) -> anyhow::Result<()> {
+        self.error.take().map_or(Ok(()), Err)
+    }
+}
+
+/// `summary.json` and the cost figure; the summary.
+fn write_results(
+    file: &TuningFile,
+    plan: &Plan,
+    report: &Report,
+    mode: &TrialMode,
+    dir: &Path,
+) -> anyhow::Result<serde_json::Value> {
     // Left only when no trial needed keeping.
     let _ = std::fs::remove_dir(dir.join("trials"));
-    let threads = rayon::current_num_threads();
-    let summary = output::summary(
-        &file,
-        &plan,
-        &report,
-        &RunInfo {
-            mode: &mode,
-            threads,
-            out_dir: &dir,
-        },
-    );
+    let info = RunInfo {
+        mode,
+        threads: rayon::current_num_threads(),
+        out_dir: dir,
+    };
+    let summary = output::summary(file, plan, report, &info);
     let text = serde_json::to_string_pretty(&summary).context("serialising the summary")?;
     let summary_path = dir.join("summary.json");
     std::fs::write(&summary_path, text)
         .with_context(|| format!("writing {}", summary_path.display()))?;
-    // The figure is a view of history.csv, so failing to draw it is a
-    // warning: the tuning's results are already written.
-    let cost_figure = dir.join("cost.png");
-    let per_generation = output::cost_per_generation(&report);
-    if !per_generation.is_empty() {
-        if let Err(e) = nbeam_supervisor::report::plot_cost_history(&per_generation, &cost_figure) {
-            eprintln!("tuner: warning: no cost figure: {e}");
-        }
+    draw_cost_figure(report, &dir.join("cost.png"));
+    Ok(summary)
+}
+
+/// The figure is a view of history.csv, so failing to draw it is a
+/// warning: the tuning's results are already written.
+fn draw_cost_figure(report: &Report, path: &Path) {
+    let per_generation = output::cost_per_generation(report);
+    if per_generation.is_empty() {
+        return;
     }
+    if let Err(e) = nbeam_report::plot_cost_history(&per_generation, path) {
+        eprintln!("tuner: warning: no cost figure: {e}");
+    }
+}
+
+fn print_summary(cli: &Cli, summary: &serde_json::Value, report: &Report) {
     if cli.json {
         println!("{summary}");
     } else {
-        print!("{}", output::summary_text(&summary));
+        print!("{}", output::summary_text(summary));
         if report.best.is_none() {
             println!("  no generation completed, so there is no best.toml");
         }
     }
-    Ok(if report.interrupted() || interrupt::requested() {
-        EXIT_INTERRUPTED
-    } else {
-        0
-    })
 }
 
 fn main() -> ExitCode {
@@ -265,13 +290,13 @@ fn main() -> ExitCode {
         return run_role(*role, args);
     }
     match run(cli) {
-        Ok(code) => ExitCode::from(code),
+        Ok(exit) => exit.into(),
         Err(err) => {
             eprintln!("tuner: {err:#}");
             if err.downcast_ref::<LoadError>().is_some() {
-                ExitCode::from(EXIT_CONFIG)
+                Exit::Config.into()
             } else {
-                ExitCode::FAILURE
+                Exit::Failure.into()
             }
         }
     }

@@ -1,5 +1,6 @@
 //! What a tuning leaves behind: `history.csv`, `best.toml`, `summary.json`.
 
+use std::fmt::Write as _;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -54,14 +55,16 @@ pub fn history_header(space: &Space) -> String {
     cols.join(",")
 }
 
+/// The generation of a row, or `baseline` for the scenario's own gains.
+fn generation_label(row: &TrialRow) -> String {
+    row.generation
+        .map_or("baseline".to_string(), |g| g.to_string())
+}
+
 /// One row of `history.csv`; floats print so that they parse back exactly.
 pub fn history_line(row: &TrialRow) -> String {
     let e = &row.evaluation;
-    let mut cols = vec![
-        row.generation
-            .map_or("baseline".to_string(), |g| g.to_string()),
-        row.particle.to_string(),
-    ];
+    let mut cols = vec![generation_label(row), row.particle.to_string()];
     cols.extend(row.values.iter().map(Value::text));
     cols.push(format!("{:?}", e.cost));
     cols.push(e.status.as_str().to_string());
@@ -116,7 +119,7 @@ pub fn best_toml(file: &TuningFile, plan: &Plan, row: &TrialRow) -> Result<Strin
             Some(t) => format!("t_s = {t:?} s"),
             None => "did not settle".to_string(),
         },
-        row.generation.map_or("baseline".to_string(), |g| g.to_string()),
+        generation_label(row),
         row.particle
     );
     for (d, v) in plan.space.dimensions.iter().zip(&row.values) {
@@ -174,33 +177,6 @@ pub struct RunInfo<'a> {
 /// `summary.json`, also what `--json` prints.
 pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'_>) -> Json {
     let s = &plan.settings;
-    let parameters: Vec<Json> = plan
-        .space
-        .dimensions
-        .iter()
-        .map(|d| match d {
-            Dimension::Continuous { gain, lower, upper } => {
-                json!({"name": gain.name(), "lower": lower, "upper": upper})
-            }
-            Dimension::Discrete { exponent, choices } => {
-                json!({"name": exponent.name(), "choices": choices})
-            }
-        })
-        .collect();
-    let failures: Vec<Json> = report
-        .history
-        .iter()
-        .filter(|r| r.evaluation.detail.is_some())
-        .take(20)
-        .map(|r| {
-            json!({
-                "generation": r.generation,
-                "particle": r.particle,
-                "status": r.evaluation.status,
-                "detail": r.evaluation.detail,
-            })
-        })
-        .collect();
     let m = &report.cost_model;
     json!({
         "config": file.origin,
@@ -226,7 +202,7 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
             "stall_generations": s.stall_generations,
             "include_scenario": plan.include_scenario,
         },
-        "parameters": parameters,
+        "parameters": parameters_json(&plan.space),
         "scenario_in_bounds": report.scenario_inside,
         "cost_model": {
             "duration": m.duration,
@@ -240,26 +216,53 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
             (Some(b), Some(t)) => Some(b.evaluation.cost - t.evaluation.cost),
             _ => None,
         },
-        "failures": failures,
+        "failures": failures_json(report),
         "out_dir": info.out_dir.display().to_string(),
     })
 }
 
+/// The searched dimensions and their bounds or choices.
+fn parameters_json(space: &Space) -> Json {
+    space
+        .dimensions
+        .iter()
+        .map(|d| match d {
+            Dimension::Continuous { gain, lower, upper } => {
+                json!({"name": gain.name(), "lower": lower, "upper": upper})
+            }
+            Dimension::Discrete { exponent, choices } => {
+                json!({"name": exponent.name(), "choices": choices})
+            }
+        })
+        .collect()
+}
+
+/// The first 20 trials that say why they failed.
+fn failures_json(report: &Report) -> Json {
+    report
+        .history
+        .iter()
+        .filter(|r| r.evaluation.detail.is_some())
+        .take(20)
+        .map(|r| {
+            json!({
+                "generation": r.generation,
+                "particle": r.particle,
+                "status": r.evaluation.status,
+                "detail": r.evaluation.detail,
+            })
+        })
+        .collect()
+}
+
 /// The summary as text for a terminal.
 pub fn summary_text(summary: &Json) -> String {
-    let f = |v: &Json| match v.as_f64() {
-        Some(x) => format!("{x:.4}"),
-        None => "–".to_string(),
-    };
     let mut out = String::new();
-    let mut line = |t: String| {
-        out.push_str(&t);
-        out.push('\n');
-    };
-    line(format!(
+    let _ = writeln!(
+        out,
         "tuned {} ({} trials, {}): {} generations of {} particles, {} trials in {} s = {} trials/s; stop: {}",
-        summary["scenario"].as_str().unwrap_or("?"),
-        summary["mode"].as_str().unwrap_or("?"),
+        text(&summary["scenario"]),
+        text(&summary["mode"]),
         match summary["mode"].as_str() {
             Some("pipeline") => format!("jobs {}", summary["jobs"]),
             _ => format!("threads {}", summary["threads"]),
@@ -267,35 +270,51 @@ pub fn summary_text(summary: &Json) -> String {
         summary["generations"],
         summary["particles"],
         summary["trials"],
-        f(&summary["wall_s"]),
-        f(&summary["trials_per_second"]),
-        summary["stop"].as_str().unwrap_or("?"),
-    ));
+        fixed(&summary["wall_s"]),
+        fixed(&summary["trials_per_second"]),
+        text(&summary["stop"]),
+    );
     for (label, key) in [("scenario's gains", "baseline"), ("best", "best")] {
         let r = &summary[key];
         if r.is_null() {
             continue;
         }
-        line(format!(
+        let _ = writeln!(
+            out,
             "  {label:<16} cost {}  t_s {}  ‖u_c‖∞ {}  {}  {}",
-            f(&r["cost"]),
-            f(&r["settling_time"]),
-            f(&r["uc_inf"]),
-            r["status"].as_str().unwrap_or("?"),
+            fixed(&r["cost"]),
+            fixed(&r["settling_time"]),
+            fixed(&r["uc_inf"]),
+            text(&r["status"]),
             r["params"]
-        ));
+        );
     }
     if summary["failed_trials"].as_u64().unwrap_or(0) > 0 {
-        line(format!(
+        let _ = writeln!(
+            out,
             "  failed trials: {} (see failures in summary.json)",
             summary["failed_trials"]
-        ));
+        );
     }
-    line(format!(
+    let _ = writeln!(
+        out,
         "  written to {}: history.csv, best.toml, summary.json, cost.png",
-        summary["out_dir"].as_str().unwrap_or("?")
-    ));
+        text(&summary["out_dir"])
+    );
     out
+}
+
+/// A string of the summary, or `?` where there is none.
+fn text(v: &Json) -> &str {
+    v.as_str().unwrap_or("?")
+}
+
+/// A number to four decimals, or a dash where there is none.
+fn fixed(v: &Json) -> String {
+    match v.as_f64() {
+        Some(x) => format!("{x:.4}"),
+        None => "–".to_string(),
+    }
 }
 
 /// `(generation, best cost so far, mean cost of the generation)` for each

@@ -213,6 +213,72 @@ where
     O: FnMut(&Generation<'_>) -> ControlFlow<()>,
 {
     settings.check()?;
+    check_space(lower, upper, initial)?;
+    let space = Bounds::new(lower, upper, settings.vmax_fraction);
+    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
+    let mut swarm = Swarm::start(settings.particles, &space, initial, &mut rng);
+    let mut trials = 0u64;
+    let mut stalled = 0u32;
+    let mut completed = 0u32;
+    let mut stop = StopReason::Generations;
+
+    for g in 0..settings.generations {
+        if g > 0 {
+            swarm.fly(&Pull::of(settings, g), &space, &mut rng);
+        }
+        let Some(costs) = evaluate(g, &swarm.x) else {
+            stop = StopReason::Aborted;
+            break;
+        };
+        let costs = checked_costs(costs, swarm.len())?;
+        trials += swarm.len() as u64;
+        completed = g + 1;
+        let improved = swarm.update_bests(&costs);
+        let flow = observe(&swarm.generation(g, &costs, improved));
+        stalled = stall_count(stalled, g, improved);
+        if let Some(reason) = stop_after(settings, g, stalled, flow) {
+            stop = reason;
+            break;
+        }
+    }
+    Ok(Outcome {
+        best: swarm.best,
+        generations: completed,
+        trials,
+        stop,
+    })
+}
+
+/// Generations in a row without a better global best; the initial swarm
+/// does not count.
+fn stall_count(stalled: u32, g: u32, improved: bool) -> u32 {
+    match (g, improved) {
+        (0, _) => stalled,
+        (_, true) => 0,
+        (_, false) => stalled + 1,
+    }
+}
+
+/// Whether the search ends after generation `g`: the observer asked, or
+/// the best has stalled before the last generation.
+fn stop_after(
+    settings: &Settings,
+    g: u32,
+    stalled: u32,
+    flow: ControlFlow<()>,
+) -> Option<StopReason> {
+    if flow.is_break() {
+        return Some(StopReason::Requested);
+    }
+    let stall_limit_reached = settings
+        .stall_generations
+        .is_some_and(|limit| stalled >= limit);
+    (stall_limit_reached && g + 1 < settings.generations).then_some(StopReason::Stalled)
+}
+
+/// The bounds agree in length and each is a finite, non-empty interval;
+/// every initial position has as many coordinates.
+fn check_space(lower: &[f64], upper: &[f64], initial: &[Vec<f64>]) -> Result<(), PsoError> {
     let dim = lower.len();
     if upper.len() != dim {
         return Err(PsoError::Settings(format!(
@@ -221,146 +287,192 @@ where
             upper.len()
         )));
     }
-    for d in 0..dim {
-        if !(lower[d].is_finite() && upper[d].is_finite() && lower[d] < upper[d]) {
+    for (d, (&lo, &up)) in lower.iter().zip(upper).enumerate() {
+        if !(lo.is_finite() && up.is_finite() && lo < up) {
             return Err(PsoError::Bounds {
                 dimension: d,
-                lower: lower[d],
-                upper: upper[d],
+                lower: lo,
+                upper: up,
             });
         }
     }
-    for (index, p) in initial.iter().enumerate() {
-        if p.len() != dim {
-            return Err(PsoError::InitialLength {
-                index,
-                got: p.len(),
-                expected: dim,
-            });
+    match initial.iter().position(|p| p.len() != dim) {
+        Some(index) => Err(PsoError::InitialLength {
+            index,
+            got: initial[index].len(),
+            expected: dim,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The costs of a generation, one per particle, NaN read as +∞.
+fn checked_costs(costs: Vec<f64>, particles: usize) -> Result<Vec<f64>, PsoError> {
+    if costs.len() != particles {
+        return Err(PsoError::CostCount {
+            got: costs.len(),
+            expected: particles,
+        });
+    }
+    Ok(costs.into_iter().map(sane).collect())
+}
+
+/// The search box and the speed limit of each dimension.
+struct Bounds<'a> {
+    lower: &'a [f64],
+    upper: &'a [f64],
+    vmax: Vec<f64>,
+}
+
+impl<'a> Bounds<'a> {
+    fn new(lower: &'a [f64], upper: &'a [f64], vmax_fraction: f64) -> Bounds<'a> {
+        let vmax = lower
+            .iter()
+            .zip(upper)
+            .map(|(lo, up)| vmax_fraction * (up - lo))
+            .collect();
+        Bounds { lower, upper, vmax }
+    }
+
+    fn dim(&self) -> usize {
+        self.lower.len()
+    }
+}
+
+/// The weights of one generation's velocity update (32).
+struct Pull {
+    w: f64,
+    c1: f64,
+    c2: f64,
+}
+
+impl Pull {
+    /// The weights of the update that produces generation `g`.
+    fn of(settings: &Settings, g: u32) -> Pull {
+        Pull {
+            w: settings.inertia.at(g, settings.generations),
+            c1: settings.c1,
+            c2: settings.c2,
         }
     }
-    let n = settings.particles;
-    let vmax: Vec<f64> = (0..dim)
-        .map(|d| settings.vmax_fraction * (upper[d] - lower[d]))
-        .collect();
-    let mut rng = ChaCha8Rng::seed_from_u64(settings.seed);
 
-    let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
-    let mut v: Vec<Vec<f64>> = Vec::with_capacity(n);
-    for _ in 0..n {
-        x.push(
-            (0..dim)
-                .map(|d| lower[d] + rng.random::<f64>() * (upper[d] - lower[d]))
-                .collect(),
-        );
-        v.push(
-            (0..dim)
-                .map(|d| (2.0 * rng.random::<f64>() - 1.0) * vmax[d])
-                .collect(),
-        );
+    /// (32) for one coordinate at `x`, before the speed limit.
+    fn velocity(&self, x: f64, v: f64, personal: f64, global: f64, (r1, r2): (f64, f64)) -> f64 {
+        self.w * v + r1 * self.c1 * (personal - x) + r2 * self.c2 * (global - x)
     }
-    for (xi, start) in x.iter_mut().zip(initial) {
-        for d in 0..dim {
-            xi[d] = start[d].clamp(lower[d], upper[d]);
+}
+
+/// (33) for one coordinate: the velocity limited to `±vmax`, then the
+/// position, stopped at an absorbing wall. Returns `(position, velocity)`.
+fn advance(x: f64, velocity: f64, lower: f64, upper: f64, vmax: f64) -> (f64, f64) {
+    let velocity = velocity.clamp(-vmax, vmax);
+    let position = x + velocity;
+    if position < lower {
+        (lower, 0.0)
+    } else if position > upper {
+        (upper, 0.0)
+    } else {
+        (position, velocity)
+    }
+}
+
+/// The particles' positions, velocities and bests.
+struct Swarm {
+    x: Vec<Vec<f64>>,
+    v: Vec<Vec<f64>>,
+    personal: Vec<Vec<f64>>,
+    personal_cost: Vec<f64>,
+    best: Option<(Vec<f64>, f64)>,
+}
+
+impl Swarm {
+    /// Generation 0: uniform positions and velocities, drawn particle by
+    /// particle, then the given starts put in place of the first ones.
+    fn start(n: usize, space: &Bounds<'_>, initial: &[Vec<f64>], rng: &mut ChaCha8Rng) -> Swarm {
+        let (lower, upper) = (space.lower, space.upper);
+        let mut x: Vec<Vec<f64>> = Vec::with_capacity(n);
+        let mut v: Vec<Vec<f64>> = Vec::with_capacity(n);
+        for _ in 0..n {
+            x.push(
+                (0..space.dim())
+                    .map(|d| lower[d] + rng.random::<f64>() * (upper[d] - lower[d]))
+                    .collect(),
+            );
+            v.push(
+                (0..space.dim())
+                    .map(|d| (2.0 * rng.random::<f64>() - 1.0) * space.vmax[d])
+                    .collect(),
+            );
         }
-    }
-
-    let mut personal = x.clone();
-    let mut personal_cost = vec![f64::INFINITY; n];
-    let mut best: Option<(Vec<f64>, f64)> = None;
-    let mut trials = 0u64;
-    let mut stalled = 0u32;
-    let mut completed = 0u32;
-    let mut stop = StopReason::Generations;
-
-    for g in 0..settings.generations {
-        if g > 0 {
-            let w = settings.inertia.at(g, settings.generations);
-            let Some((gbest, _)) = &best else {
-                unreachable!("generation 0 sets the global best")
-            };
-            for i in 0..n {
-                for d in 0..dim {
-                    let r1: f64 = rng.random();
-                    let r2: f64 = rng.random();
-                    let mut vel = w * v[i][d]
-                        + r1 * settings.c1 * (personal[i][d] - x[i][d])
-                        + r2 * settings.c2 * (gbest[d] - x[i][d]);
-                    vel = vel.clamp(-vmax[d], vmax[d]);
-                    let mut pos = x[i][d] + vel;
-                    if pos < lower[d] {
-                        pos = lower[d];
-                        vel = 0.0;
-                    } else if pos > upper[d] {
-                        pos = upper[d];
-                        vel = 0.0;
-                    }
-                    x[i][d] = pos;
-                    v[i][d] = vel;
-                }
+        for (xi, start) in x.iter_mut().zip(initial) {
+            for d in 0..space.dim() {
+                xi[d] = start[d].clamp(lower[d], upper[d]);
             }
         }
-        let Some(costs) = evaluate(g, &x) else {
-            stop = StopReason::Aborted;
-            break;
+        Swarm {
+            personal: x.clone(),
+            personal_cost: vec![f64::INFINITY; n],
+            x,
+            v,
+            best: None,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Move every particle, drawing `R1`, `R2` per particle and dimension.
+    fn fly(&mut self, pull: &Pull, space: &Bounds<'_>, rng: &mut ChaCha8Rng) {
+        let Some((global, _)) = &self.best else {
+            unreachable!("generation 0 sets the global best")
         };
-        if costs.len() != n {
-            return Err(PsoError::CostCount {
-                got: costs.len(),
-                expected: n,
-            });
-        }
-        let costs: Vec<f64> = costs.into_iter().map(sane).collect();
-        trials += n as u64;
-        completed = g + 1;
-        let mut improved = false;
-        for i in 0..n {
-            if costs[i] < personal_cost[i] {
-                personal_cost[i] = costs[i];
-                personal[i].clone_from(&x[i]);
+        let particles = self.x.iter_mut().zip(&mut self.v).zip(&self.personal);
+        for ((x, v), personal) in particles {
+            for (d, &g) in global.iter().enumerate() {
+                let r: (f64, f64) = (rng.random(), rng.random());
+                let velocity = pull.velocity(x[d], v[d], personal[d], g, r);
+                (x[d], v[d]) = advance(
+                    x[d],
+                    velocity,
+                    space.lower[d],
+                    space.upper[d],
+                    space.vmax[d],
+                );
             }
-            let better = match &best {
-                None => true,
-                Some((_, c)) => costs[i] < *c,
-            };
-            if better {
-                best = Some((x[i].clone(), costs[i]));
+        }
+    }
+
+    /// Update the personal and global bests in particle order (a strictly
+    /// lower cost wins); whether the global best improved.
+    fn update_bests(&mut self, costs: &[f64]) -> bool {
+        let mut improved = false;
+        for (i, &cost) in costs.iter().enumerate() {
+            if cost < self.personal_cost[i] {
+                self.personal_cost[i] = cost;
+                self.personal[i].clone_from(&self.x[i]);
+            }
+            if self.best.as_ref().is_none_or(|(_, best)| cost < *best) {
+                self.best = Some((self.x[i].clone(), cost));
                 improved = true;
             }
         }
-        let Some((best_position, best_cost)) = &best else {
+        improved
+    }
+
+    fn generation<'a>(&'a self, index: u32, costs: &'a [f64], improved: bool) -> Generation<'a> {
+        let Some((best_position, best_cost)) = &self.best else {
             unreachable!("a non-empty swarm always yields a best")
         };
-        let flow = observe(&Generation {
-            index: g,
-            positions: &x,
-            costs: &costs,
+        Generation {
+            index,
+            positions: &self.x,
+            costs,
             best_position,
             best_cost: *best_cost,
             improved,
-        });
-        if g > 0 {
-            stalled = if improved { 0 } else { stalled + 1 };
-        }
-        if flow.is_break() {
-            stop = StopReason::Requested;
-            break;
-        }
-        if settings
-            .stall_generations
-            .is_some_and(|limit| stalled >= limit)
-            && g + 1 < settings.generations
-        {
-            stop = StopReason::Stalled;
-            break;
         }
     }
-    Ok(Outcome {
-        best,
-        generations: completed,
-        trials,
-        stop,
-    })
 }
 
 /// Minimise a pure function, evaluating each generation in parallel on the

@@ -7,13 +7,13 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
-use serde_json::Value;
-
+use nbeam_report::RunSummary;
 use nbeam_shared::config::ClockMode;
+use nbeam_shared::exit::Exit;
 use nbeam_shared::Scenario;
 use nbeam_supervisor::inproc::{self, RunOutcome};
 use nbeam_supervisor::pipeline::launch::HandshakeError;
-use nbeam_supervisor::pipeline::{self, exit, RunOptions};
+use nbeam_supervisor::pipeline::{self, PipelineOutcome, RunOptions};
 
 use crate::cost::{RunRecord, Trial};
 
@@ -57,54 +57,53 @@ pub fn inproc_trial(scenario: &Scenario) -> Trial {
     })
 }
 
-/// A float of the summary; JSON has no NaN or infinity, so serde_json
-/// writes them as `null`, read back here as NaN (a non-finite output).
-fn float(v: &Value, path: &str) -> Result<f64, String> {
-    match v {
-        Value::Null => Ok(f64::NAN),
-        v => v
-            .as_f64()
-            .ok_or_else(|| format!("summary.json: {path} is not a number ({v})")),
-    }
-}
-
-fn count(v: &Value, path: &str) -> Result<u64, String> {
-    v.as_u64()
-        .ok_or_else(|| format!("summary.json lacks the count {path}"))
-}
-
-/// The record of a completed pipeline run, from its summary.
-pub fn record_of_summary(s: &Value) -> Result<RunRecord, String> {
-    let m = &s["metrics"];
-    if !m.is_object() {
-        return Err("summary.json has no metrics (the logger left no report)".to_string());
-    }
-    let settling_time = match &m["settling_time"] {
-        Value::Null => None,
-        v => Some(float(v, "metrics.settling_time")?),
-    };
-    let digest = s["trajectory_digest"]
-        .as_str()
-        .ok_or("summary.json lacks trajectory_digest")?
-        .to_string();
+/// The record of a completed pipeline run, from its summary. JSON has no
+/// NaN or infinity, so a non-finite output reads back as NaN, as does a
+/// final state the summary lacks.
+pub fn record_of_summary(s: &RunSummary) -> Result<RunRecord, String> {
+    let m = s
+        .metrics
+        .as_ref()
+        .ok_or("summary.json has no metrics (the logger left no report)")?;
+    let digest = s
+        .trajectory_digest
+        .clone()
+        .ok_or("summary.json lacks trajectory_digest")?;
+    let (x1_final, x2_final) = s
+        .final_state
+        .as_ref()
+        .map_or((f64::NAN, f64::NAN), |f| (f.x1, f.x2));
     Ok(RunRecord {
-        settling_time,
-        x1_final: float(&s["final"]["x1"], "final.x1")?,
-        x2_final: float(&s["final"]["x2"], "final.x2")?,
-        u_l2: float(&m["u_l2"], "metrics.u_l2")?,
-        uc_l2: float(&m["uc_l2"], "metrics.uc_l2")?,
-        uc_inf: float(&m["uc_inf"], "metrics.uc_inf")?,
-        ey_l2: float(&m["ey_l2"], "metrics.ey_l2")?,
-        ey_inf: float(&m["ey_inf"], "metrics.ey_inf")?,
-        non_finite_replaced: count(
-            &s["counters"]["plant_non_finite_replaced"],
-            "counters.plant_non_finite_replaced",
-        )? + count(
-            &s["processes"]["controller"]["counters"]["non_finite_replaced"],
-            "processes.controller.counters.non_finite_replaced",
-        )?,
+        settling_time: m.settling_time,
+        x1_final,
+        x2_final,
+        u_l2: m.u_l2,
+        uc_l2: m.uc_l2,
+        uc_inf: m.uc_inf,
+        ey_l2: m.ey_l2,
+        ey_inf: m.ey_inf,
+        non_finite_replaced: plant_replaced(s)? + controller_replaced(s)?,
         digest,
     })
+}
+
+fn plant_replaced(s: &RunSummary) -> Result<u64, String> {
+    s.counters
+        .plant_non_finite_replaced
+        .ok_or_else(|| lacks_count("counters.plant_non_finite_replaced"))
+}
+
+fn controller_replaced(s: &RunSummary) -> Result<u64, String> {
+    s.processes
+        .as_ref()
+        .and_then(|p| p.get("controller"))
+        .and_then(|c| c.counters.as_ref())
+        .and_then(|c| c.get("non_finite_replaced").copied())
+        .ok_or_else(|| lacks_count("processes.controller.counters.non_finite_replaced"))
+}
+
+fn lacks_count(path: &str) -> String {
+    format!("summary.json lacks the count {path}")
 }
 
 /// One lockstep pipeline run under `dir`. The roles are started as
@@ -128,22 +127,27 @@ pub fn pipeline_trial(scenario: &Scenario, dir: &Path) -> (Trial, Option<PathBuf
         }
         Err(e) => Trial::Failed(format!("pipeline under {}: {e:#}", dir.display())),
         Ok(outcome) => {
-            run_dir = outcome.summary["run_dir"].as_str().map(PathBuf::from);
-            let where_ = run_dir
-                .as_ref()
-                .map_or_else(|| dir.display().to_string(), |d| d.display().to_string());
-            match outcome.exit_code() {
-                exit::OK => match record_of_summary(&outcome.summary) {
-                    Ok(r) => Trial::Ran(r),
-                    Err(why) => Trial::Failed(format!("{why}; see {where_}")),
-                },
-                exit::INTERRUPTED => Trial::Interrupted,
-                code => Trial::Failed(format!(
-                    "pipeline ended with status {code} ({}); see {where_}",
-                    outcome.summary["ending"]
-                )),
-            }
+            run_dir = outcome.summary.run_dir.as_ref().map(PathBuf::from);
+            let where_ = run_dir.as_deref().unwrap_or(dir);
+            trial_of_outcome(&outcome, where_)
         }
     });
     (trial, run_dir)
+}
+
+/// How a pipeline that ran ended; `where_` is its run directory.
+fn trial_of_outcome(outcome: &PipelineOutcome, where_: &Path) -> Trial {
+    let where_ = where_.display();
+    match outcome.exit_code() {
+        Exit::Success => match record_of_summary(&outcome.summary) {
+            Ok(r) => Trial::Ran(r),
+            Err(why) => Trial::Failed(format!("{why}; see {where_}")),
+        },
+        Exit::Interrupted => Trial::Interrupted,
+        code => Trial::Failed(format!(
+            "pipeline ended with status {} ({}); see {where_}",
+            code.code(),
+            serde_json::to_value(&outcome.summary.ending).unwrap_or_default()
+        )),
+    }
 }

@@ -1,25 +1,28 @@
 //! The real pipeline at given rates and wait strategies: loop latency and
 //! tick lateness percentiles, deadline misses and CPU share.
 //!
-//! `loop_bench [--rates 1000,2000,5000,10000,20000] [--strategies event,hybrid,spin]
-//!  [--duration 5] [--cpu-dma-latency-us 0] [--json FILE]`
+//! `loop_bench [--rates 1000,2000,5000,10000,20000] [--strategies event,hybrid,hybrid/event/event]
+//!  [--duration 5] [--cpu-dma-latency-us 0] [--out PATH]`, writing its JSON
+//! to `target/bench/loop_bench.json` unless `--out` says where.
 //!
 //! Before each rate a `floor` row: one bare thread sleeping to the same
 //! schedule with nothing else running, i.e. what the machine itself allows.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
 use serde_json::{json, Value};
 
+use nbeam_benches::output::{create_parent, default_out, write_results};
 use nbeam_benches::{cell, machine};
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::config::{ClockMode, ProcessConfig, WaitStrategy, DEFAULT_PREWAKE_US};
 use nbeam_shared::node::{ns_histogram, Percentiles};
 use nbeam_shared::rt;
 use nbeam_shared::wait::WaitPolicy;
+use nbeam_shared::Scenario;
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
@@ -66,9 +69,9 @@ struct Args {
     /// to the same schedule, with nothing else running, before each rate.
     #[arg(long)]
     no_floor: bool,
-    /// Write the results here as JSON.
-    #[arg(long, default_value = "loop_bench.json")]
-    json: PathBuf,
+    /// Write the results here as JSON (its directory is created).
+    #[arg(long, value_name = "PATH", alias = "json", default_value_os_t = default_out("loop_bench.json"))]
+    out: PathBuf,
 }
 
 fn strategy(name: &str) -> anyhow::Result<WaitStrategy> {
@@ -97,125 +100,153 @@ fn strategies(spec: &str) -> anyhow::Result<[WaitStrategy; 4]> {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<()> {
-    let base = scenarios::DEFAULT.load()?;
-    let out = std::env::temp_dir().join(format!("nbeam-loop-bench-{}", std::process::id()));
-    let mut rows = Vec::new();
+/// One line of the table: rate, wait, loop latency p50/p99/p99.9/max, tick
+/// lateness p50/p99/max, misses, samples lost, cores.
+fn print_row(c: [&str; 12]) {
     println!(
         "{:>7} {:>7} | {:>8} {:>8} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>6} {:>6}",
-        "rate",
-        "wait",
-        "lat p50",
-        "p99",
-        "p99.9",
-        "max",
-        "late p50",
-        "p99",
-        "max",
-        "misses",
-        "lost",
-        "cores"
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11]
     );
+}
+
+fn print_header() {
+    print_row([
+        "rate", "wait", "lat p50", "p99", "p99.9", "max", "late p50", "p99", "max", "misses",
+        "lost", "cores",
+    ]);
+}
+
+/// Measure the machine's floor at `rate`, print its row and return it.
+fn floor_row(args: &Args, rate: f64) -> anyhow::Result<Value> {
+    let Floor { lateness, misses } = floor(args, rate)?;
+    let late = json!(lateness);
+    print_row([
+        &rate.to_string(),
+        "floor",
+        "-",
+        "-",
+        "-",
+        "-",
+        &cell(&late["p50"], 1),
+        &cell(&late["p99"], 1),
+        &cell(&late["max"], 0),
+        &misses.to_string(),
+        "-",
+        "-",
+    ]);
+    Ok(json!({
+        "rate_hz": rate,
+        "wait": "floor",
+        "duration_s": args.duration,
+        "tick_lateness_us": late,
+        "ticks_later_than_a_period": misses,
+    }))
+}
+
+/// `base` in real time at `rate` for `--duration`, with the wait strategies
+/// of plant, estimator, controller and logger and the options of `args`.
+fn scenario_at(
+    base: &Scenario,
+    args: &Args,
+    rate: f64,
+    [plant, estimator, controller, logger]: [WaitStrategy; 4],
+) -> Scenario {
+    let mut s = base.clone();
+    s.timing.ts = 1.0 / rate;
+    s.timing.duration = args.duration;
+    s.pipeline.mode = ClockMode::Realtime;
+    let cfg = |wait| ProcessConfig {
+        wait: Some(wait),
+        timer_slack_ns: Some(args.timer_slack_ns),
+        fifo_priority: args.fifo_priority,
+        prewake_us: args.prewake_us,
+        spin_us: args.spin_us,
+        cpu_dma_latency_us: args.cpu_dma_latency_us,
+        ..ProcessConfig::default()
+    };
+    s.processes.plant = Some(cfg(plant));
+    s.processes.estimator = Some(cfg(estimator));
+    s.processes.controller = Some(cfg(controller));
+    s.processes.logger = Some(ProcessConfig {
+        wait: Some(logger),
+        ..ProcessConfig::default()
+    });
+    s
+}
+
+/// Run the pipeline at `rate` with the strategies `name`, logging into
+/// `run_dir`; print its row and return it.
+fn pipeline_row(
+    args: &Args,
+    base: &Scenario,
+    rate: f64,
+    name: &str,
+    run_dir: &Path,
+) -> anyhow::Result<Value> {
+    let s = scenario_at(base, args, rate, strategies(name)?);
+    let options = RunOptions {
+        mode: None,
+        duration: None,
+        out: run_dir.to_path_buf(),
+        progress: false,
+    };
+    let outcome =
+        pipeline::run(&s, &options).with_context(|| format!("pipeline at {rate} Hz, {name}"))?;
+    let sum = &outcome.summary;
+    let p = sum.pipeline.as_ref();
+    let row = json!({
+        "rate_hz": rate,
+        "wait": name,
+        "fifo_priority": args.fifo_priority,
+        "prewake_us": args.prewake_us,
+        "spin_us": args.spin_us,
+        "duration_s": args.duration,
+        "loop_latency_us": p.and_then(|p| p.loop_latency_us),
+        "tick_lateness_us": p.and_then(|p| p.tick_lateness_us),
+        "deadline_misses": p.and_then(|p| p.deadline_misses),
+        "samples_lost": p.map(|p| p.samples_lost),
+        "cpu_share_of_one_core": sum.cpu.as_ref().map(|c| c.share_of_one_core),
+        "processes": sum.processes,
+    });
+    print_pipeline_row(rate, name, &row);
+    Ok(row)
+}
+
+fn print_pipeline_row(rate: f64, name: &str, row: &Value) {
+    let (lat, late) = (&row["loop_latency_us"], &row["tick_lateness_us"]);
+    print_row([
+        &rate.to_string(),
+        name,
+        &cell(&lat["p50"], 1),
+        &cell(&lat["p99"], 1),
+        &cell(&lat["p999"], 1),
+        &cell(&lat["max"], 0),
+        &cell(&late["p50"], 1),
+        &cell(&late["p99"], 1),
+        &cell(&late["max"], 0),
+        &row["deadline_misses"].to_string(),
+        &row["samples_lost"].to_string(),
+        &cell(&row["cpu_share_of_one_core"], 2),
+    ]);
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    create_parent(&args.out)?;
+    let base = scenarios::DEFAULT.load()?;
+    let run_dir = std::env::temp_dir().join(format!("nbeam-loop-bench-{}", std::process::id()));
+    let mut rows = Vec::new();
+    print_header();
     for &rate in &args.rates {
         if !args.no_floor {
-            let late = floor(args, rate)?;
-            let misses = late.misses;
-            let late = json!(late.lateness);
-            println!(
-                "{:>7} {:>7} | {:>8} {:>8} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>6} {:>6}",
-                rate,
-                "floor",
-                "-",
-                "-",
-                "-",
-                "-",
-                cell(&late["p50"], 1),
-                cell(&late["p99"], 1),
-                cell(&late["max"], 0),
-                misses,
-                "-",
-                "-",
-            );
-            rows.push(json!({
-                "rate_hz": rate,
-                "wait": "floor",
-                "duration_s": args.duration,
-                "tick_lateness_us": late,
-                "ticks_later_than_a_period": misses,
-            }));
+            rows.push(floor_row(args, rate)?);
         }
         for name in &args.strategies {
-            let [plant, estimator, controller, logger] = strategies(name)?;
-            let mut s = base.clone();
-            s.timing.ts = 1.0 / rate;
-            s.timing.duration = args.duration;
-            s.pipeline.mode = ClockMode::Realtime;
-            let cfg = |wait| ProcessConfig {
-                wait: Some(wait),
-                timer_slack_ns: Some(args.timer_slack_ns),
-                fifo_priority: args.fifo_priority,
-                prewake_us: args.prewake_us,
-                spin_us: args.spin_us,
-                cpu_dma_latency_us: args.cpu_dma_latency_us,
-                ..ProcessConfig::default()
-            };
-            s.processes.plant = Some(cfg(plant));
-            s.processes.estimator = Some(cfg(estimator));
-            s.processes.controller = Some(cfg(controller));
-            s.processes.logger = Some(ProcessConfig {
-                wait: Some(logger),
-                ..ProcessConfig::default()
-            });
-            let outcome = pipeline::run(
-                &s,
-                &RunOptions {
-                    mode: None,
-                    duration: None,
-                    out: out.clone(),
-                    progress: false,
-                },
-            )
-            .with_context(|| format!("pipeline at {rate} Hz, {name}"))?;
-            let sum = &outcome.summary;
-            let p = &sum["pipeline"];
-            let (lat, late) = (&p["loop_latency_us"], &p["tick_lateness_us"]);
-            println!(
-                "{:>7} {:>7} | {:>8} {:>8} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>6} {:>6}",
-                rate,
-                name,
-                cell(&lat["p50"], 1),
-                cell(&lat["p99"], 1),
-                cell(&lat["p999"], 1),
-                cell(&lat["max"], 0),
-                cell(&late["p50"], 1),
-                cell(&late["p99"], 1),
-                cell(&late["max"], 0),
-                p["deadline_misses"],
-                p["samples_lost"],
-                cell(&sum["cpu"]["share_of_one_core"], 2),
-            );
-            rows.push(json!({
-                "rate_hz": rate,
-                "wait": name,
-                "fifo_priority": args.fifo_priority,
-                "prewake_us": args.prewake_us,
-                "spin_us": args.spin_us,
-                "duration_s": args.duration,
-                "loop_latency_us": lat,
-                "tick_lateness_us": late,
-                "deadline_misses": p["deadline_misses"],
-                "samples_lost": p["samples_lost"],
-                "cpu_share_of_one_core": sum["cpu"]["share_of_one_core"],
-                "processes": sum["processes"],
-            }));
+            rows.push(pipeline_row(args, &base, rate, name, &run_dir)?);
         }
     }
-    let _ = std::fs::remove_dir_all(&out);
-    let result: Value = json!({ "bench": "loop", "machine": machine(), "runs": rows });
-    std::fs::write(&args.json, serde_json::to_string_pretty(&result)?)
-        .with_context(|| format!("writing {}", args.json.display()))?;
-    println!("results written to {}", args.json.display());
-    Ok(())
+    let _ = std::fs::remove_dir_all(&run_dir);
+    let result = json!({ "bench": "loop", "machine": machine(), "runs": rows });
+    write_results(&args.out, &result)
 }
 
 /// The machine's own floor at `rate`.

@@ -3,22 +3,27 @@
 //! so the advantage is a measured ratio. `a` sends every `--period-us` on an
 //! absolute schedule and records the round trip.
 //!
-//! `transport_bench [--n 20000] [--period-us 1000] [--json FILE]`
+//! `transport_bench [--n 20000] [--period-us 1000] [--out PATH]`, writing its
+//! JSON to `target/bench/transport_bench.json` unless `--out` says where.
 
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
-use std::process::{Command as Process, ExitCode};
+use std::process::{Child, Command as Process, ExitCode};
 use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
+use iceoryx2::prelude::{Node, ZeroCopySend};
 use serde_json::{json, Value};
 
+use nbeam_benches::output::{create_parent, default_out, write_results};
+use nbeam_benches::wire::Wire;
 use nbeam_benches::{cell, machine};
 use nbeam_shared::clock::{monotonic_ns, sleep_until_ns};
-use nbeam_shared::config::WaitStrategy;
+use nbeam_shared::config::{ProcessConfig, WaitStrategy};
 use nbeam_shared::ipc::{self, topic, Delivery, Inlet, Outlet};
 use nbeam_shared::node::{ns_histogram, Percentiles};
+use nbeam_shared::rt;
 use nbeam_shared::samples::{Command, Estimate, Measurement, FLAG_END};
 use nbeam_shared::wait::WaitPolicy;
 
@@ -30,8 +35,9 @@ struct Args {
     /// Period between trips, µs.
     #[arg(long, default_value_t = 1000)]
     period_us: u64,
-    #[arg(long, default_value = "transport_bench.json")]
-    json: PathBuf,
+    /// Write the results here as JSON (its directory is created).
+    #[arg(long, value_name = "PATH", alias = "json", default_value_os_t = default_out("transport_bench.json"))]
+    out: PathBuf,
     /// Internal: the role of a child process.
     #[arg(long, hide = true)]
     role: Option<String>,
@@ -45,7 +51,18 @@ struct Args {
     dir: Option<PathBuf>,
 }
 
+/// The configurations measured, in order: (transport, wait).
+const CONFIGS: [(&str, &str); 4] = [
+    ("iceoryx2", "event"),
+    ("iceoryx2", "hybrid"),
+    ("iceoryx2", "spin"),
+    ("uds", "event"),
+];
+
 const WARMUP: u64 = 200;
+
+/// How long side a waits for a reply before the run fails.
+const REPLY_TIMEOUT: Duration = Duration::from_secs(5);
 
 fn policy(name: &str) -> WaitPolicy {
     let strategy = match name {
@@ -60,77 +77,37 @@ fn policy(name: &str) -> WaitPolicy {
     }
 }
 
-fn slack() {
-    // SAFETY: prctl with an integer argument.
-    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+/// The smallest timer slack, so that sleeps end when asked.
+fn least_timer_slack() {
+    let cfg = ProcessConfig {
+        timer_slack_ns: Some(1),
+        ..ProcessConfig::default()
+    };
+    // Refused only where prctl is missing; the run then measures the default.
+    let _ = rt::apply(Some(&cfg));
 }
 
-fn as_bytes<T: Copy>(v: &T) -> &[u8] {
-    // SAFETY: the samples are #[repr(C)] plain data without padding holes
-    // that matter to the receiver, which reads them back as the same type.
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
-}
-
-fn from_bytes<T: Copy + Default>(b: &[u8]) -> T {
-    let mut v = T::default();
-    let n = b.len().min(std::mem::size_of::<T>());
-    // SAFETY: copies at most size_of::<T>() bytes into a plain-data T.
-    unsafe { std::ptr::copy_nonoverlapping(b.as_ptr(), (&mut v as *mut T).cast::<u8>(), n) };
-    v
-}
-
-/// Stage b or c over iceoryx2: forward each sample to the next hop.
-fn relay_iox<I, O>(
-    prefix: &str,
-    input: &str,
-    output: &str,
-    wait: &WaitPolicy,
-    map: impl Fn(&I) -> O,
-    end: impl Fn(&I) -> bool,
-    period_ns: u64,
-) -> anyhow::Result<()>
-where
-    I: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static + Stamped,
-    O: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static,
-{
-    let node = ipc::node("bench-relay")?;
-    let inlet = Inlet::<I>::open(&node, prefix, input, Delivery::Overwrite)?;
-    let outlet = Outlet::<O>::open(&node, prefix, output, Delivery::Overwrite)?;
-    let mut due = None;
-    loop {
-        wait.wait(
-            inlet.listener(),
-            || inlet.has_samples(),
-            || inlet.drain(),
-            due,
-            monotonic_ns() + 10_000_000_000,
-        )?;
-        while let Some(s) = inlet.try_receive()? {
-            outlet.send(map(&s))?;
-            if end(&s) {
-                return Ok(());
-            }
-            due = Some(s.stamp() + period_ns);
-        }
-    }
-}
-
-trait Stamped {
+/// What a relay needs of its input: when it was sent and whether it is the last.
+trait Relayed {
     fn stamp(&self) -> u64;
+    fn is_end(&self) -> bool;
 }
-impl Stamped for Measurement {
+
+impl Relayed for Measurement {
     fn stamp(&self) -> u64 {
         self.stamp_ns
     }
+    fn is_end(&self) -> bool {
+        self.flags & FLAG_END != 0
+    }
 }
-impl Stamped for Estimate {
+
+impl Relayed for Estimate {
     fn stamp(&self) -> u64 {
         self.stamp_ns
     }
-}
-impl Stamped for Command {
-    fn stamp(&self) -> u64 {
-        self.stamp_ns
+    fn is_end(&self) -> bool {
+        self.flags & FLAG_END != 0
     }
 }
 
@@ -154,111 +131,175 @@ fn to_command(e: &Estimate) -> Command {
     }
 }
 
+/// A child process: relay b (measurements to estimates) or c (estimates to
+/// commands) until the end marker has passed.
 fn child(args: &Args) -> anyhow::Result<()> {
-    slack();
+    least_timer_slack();
     let role = args.role.as_deref().unwrap_or("");
-    let transport = args.transport.as_deref().unwrap_or("iceoryx2");
-    let wait = policy(args.wait.as_deref().unwrap_or("event"));
-    let period_ns = args.period_us * 1000;
-    if transport == "uds" {
-        let dir = args.dir.clone().context("--dir")?;
-        let sock = UnixDatagram::bind(dir.join(format!("{role}.sock")))?;
-        let next = dir.join(if role == "b" { "c.sock" } else { "a.sock" });
-        let mut buf = [0u8; 128];
-        loop {
-            let n = sock.recv(&mut buf)?;
-            let (out, end): (Vec<u8>, bool) = if role == "b" {
-                let m: Measurement = from_bytes(&buf[..n]);
-                (as_bytes(&to_estimate(&m)).to_vec(), m.flags & FLAG_END != 0)
-            } else {
-                let e: Estimate = from_bytes(&buf[..n]);
-                (as_bytes(&to_command(&e)).to_vec(), e.flags & FLAG_END != 0)
-            };
-            while sock.send_to(&out, &next).is_err() {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            if end {
-                return Ok(());
-            }
-        }
-    }
-    let prefix = args.prefix.clone().context("--prefix")?;
-    let end_m = |m: &Measurement| m.flags & FLAG_END != 0;
-    let end_e = |e: &Estimate| e.flags & FLAG_END != 0;
-    match role {
-        "b" => relay_iox(
-            &prefix,
-            topic::MEASUREMENT,
-            topic::ESTIMATE,
-            &wait,
-            to_estimate,
-            end_m,
-            period_ns,
-        ),
-        _ => relay_iox(
-            &prefix,
-            topic::ESTIMATE,
-            topic::COMMAND,
-            &wait,
-            to_command,
-            end_e,
-            period_ns,
-        ),
+    let uds = args.transport.as_deref() == Some("uds");
+    match (role, uds) {
+        ("b", true) => relay_uds(args, "b", "c", to_estimate),
+        ("c", true) => relay_uds(args, "c", "a", to_command),
+        ("b", false) => relay_iox(args, [topic::MEASUREMENT, topic::ESTIMATE], to_estimate),
+        ("c", false) => relay_iox(args, [topic::ESTIMATE, topic::COMMAND], to_command),
+        (other, _) => anyhow::bail!("--role {other:?}: a relay is b or c"),
     }
 }
 
-/// Side a: send, wait for the reply, record the round trip.
-fn origin(
-    args: &Args,
-    transport: &str,
-    wait_name: &str,
-    dir: &Path,
-    prefix: &str,
-) -> anyhow::Result<Percentiles> {
-    slack();
-    let wait = policy(wait_name);
-    let period = args.period_us * 1000;
-    let mut hist = ns_histogram();
-    let total = WARMUP + args.n;
-    if transport == "uds" {
-        let sock = UnixDatagram::bind(dir.join("a.sock"))?;
-        sock.set_read_timeout(Some(Duration::from_secs(5)))?;
-        let b = dir.join("b.sock");
-        let mut buf = [0u8; 128];
-        let t0 = monotonic_ns() + 50_000_000;
-        for k in 0..=total {
-            sleep_until_ns(t0 + k * period);
-            let m = Measurement {
-                seq: k,
-                stamp_ns: monotonic_ns(),
-                flags: if k == total { FLAG_END } else { 0 },
-                ..Measurement::default()
-            };
-            let sent = m.stamp_ns;
-            while sock.send_to(as_bytes(&m), &b).is_err() {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            let n = sock.recv(&mut buf).context("no reply within 5 s")?;
-            let c: Command = from_bytes(&buf[..n]);
-            if k >= WARMUP && k < total && c.seq == k {
-                hist.saturating_record(monotonic_ns() - sent);
-            }
-        }
-        return Ok(Percentiles::of(&hist));
+/// Send `datagram` to `to`, retrying while its socket is not bound yet or full.
+fn send_until_accepted(sock: &UnixDatagram, datagram: &[u8], to: &Path) {
+    while sock.send_to(datagram, to).is_err() {
+        std::thread::sleep(Duration::from_millis(1));
     }
+}
+
+/// Relay `own` over Unix datagram sockets: forward each sample to `next`.
+fn relay_uds<I: Wire + Relayed, O: Wire>(
+    args: &Args,
+    own: &str,
+    next: &str,
+    map: fn(&I) -> O,
+) -> anyhow::Result<()> {
+    let dir = args.dir.as_deref().context("--dir")?;
+    let sock = UnixDatagram::bind(dir.join(format!("{own}.sock")))?;
+    let next = dir.join(format!("{next}.sock"));
+    let (mut buf, mut out) = ([0u8; 128], Vec::with_capacity(128));
+    loop {
+        let n = sock.recv(&mut buf)?;
+        let sample = I::decode(&buf[..n])?;
+        map(&sample).encode(&mut out);
+        send_until_accepted(&sock, &out, &next);
+        if sample.is_end() {
+            return Ok(());
+        }
+    }
+}
+
+/// Relay over iceoryx2 from topic `input` to topic `output`.
+fn relay_iox<I, O>(args: &Args, [input, output]: [&str; 2], map: fn(&I) -> O) -> anyhow::Result<()>
+where
+    I: std::fmt::Debug + ZeroCopySend + Copy + 'static + Relayed,
+    O: std::fmt::Debug + ZeroCopySend + Copy + 'static,
+{
+    let prefix = args.prefix.as_deref().context("--prefix")?;
+    let wait = policy(args.wait.as_deref().unwrap_or("event"));
+    let period_ns = args.period_us * 1000;
+    let node = ipc::node("bench-relay")?;
+    let inlet = Inlet::<I>::open(&node, prefix, input, Delivery::Overwrite)?;
+    let outlet = Outlet::<O>::open(&node, prefix, output, Delivery::Overwrite)?;
+    let mut due = None;
+    loop {
+        wait.wait(
+            inlet.listener(),
+            || inlet.has_samples(),
+            || inlet.drain(),
+            due,
+            monotonic_ns() + 10_000_000_000,
+        )?;
+        while let Some(s) = inlet.try_receive()? {
+            outlet.send(map(&s))?;
+            if s.is_end() {
+                return Ok(());
+            }
+            due = Some(s.stamp() + period_ns);
+        }
+    }
+}
+
+/// The trips side a makes on an absolute schedule: `WARMUP` unrecorded, `n`
+/// recorded, then one carrying the end marker.
+struct Trips {
+    t0: u64,
+    period_ns: u64,
+    total: u64,
+}
+
+impl Trips {
+    /// The schedule, starting shortly from now.
+    fn start(args: &Args) -> Trips {
+        Trips {
+            t0: monotonic_ns() + 50_000_000,
+            period_ns: args.period_us * 1000,
+            total: WARMUP + args.n,
+        }
+    }
+
+    fn all(&self) -> std::ops::RangeInclusive<u64> {
+        0..=self.total
+    }
+
+    fn due(&self, k: u64) -> u64 {
+        self.t0 + k * self.period_ns
+    }
+
+    fn measurement(&self, k: u64, stamp_ns: u64) -> Measurement {
+        Measurement {
+            seq: k,
+            stamp_ns,
+            flags: if k == self.total { FLAG_END } else { 0 },
+            ..Measurement::default()
+        }
+    }
+
+    /// Whether trip `k`'s round trip counts: neither warm-up nor the end marker.
+    fn is_recorded(&self, k: u64) -> bool {
+        k >= WARMUP && k < self.total
+    }
+}
+
+/// Side a over Unix datagram sockets: send, block for the reply.
+fn origin_uds(args: &Args, dir: &Path) -> anyhow::Result<Percentiles> {
+    let sock = UnixDatagram::bind(dir.join("a.sock"))?;
+    sock.set_read_timeout(Some(REPLY_TIMEOUT))?;
+    let b = dir.join("b.sock");
+    let (mut buf, mut out) = ([0u8; 128], Vec::with_capacity(128));
+    let mut round_trips = ns_histogram();
+    let trips = Trips::start(args);
+    for k in trips.all() {
+        sleep_until_ns(trips.due(k));
+        let m = trips.measurement(k, monotonic_ns());
+        m.encode(&mut out);
+        send_until_accepted(&sock, &out, &b);
+        let n = sock.recv(&mut buf).context("no reply within 5 s")?;
+        let reply = Command::decode(&buf[..n])?;
+        if trips.is_recorded(k) && reply.seq == k {
+            round_trips.saturating_record(monotonic_ns() - m.stamp_ns);
+        }
+    }
+    Ok(Percentiles::of(&round_trips))
+}
+
+/// Side a over iceoryx2: send, wait for the reply with `wait`.
+fn origin_iox(args: &Args, wait: &WaitPolicy, prefix: &str) -> anyhow::Result<Percentiles> {
     let node = ipc::node("bench-origin")?;
     let outlet =
         Outlet::<Measurement>::open(&node, prefix, topic::MEASUREMENT, Delivery::Overwrite)?;
     let inlet = Inlet::<Command>::open(&node, prefix, topic::COMMAND, Delivery::Overwrite)?;
-    // Wait for the chain to connect: b and c subscribe.
-    let (_, svc) =
-        ipc::open_topic::<Measurement>(&node, prefix, topic::MEASUREMENT, Delivery::Overwrite)?;
-    let (_, est) =
-        ipc::open_topic::<Estimate>(&node, prefix, topic::ESTIMATE, Delivery::Overwrite)?;
+    await_relays(&node, prefix)?;
+    let mut round_trips = ns_histogram();
+    let trips = Trips::start(args);
+    for k in trips.all() {
+        sleep_until(trips.due(k), wait);
+        let sent = monotonic_ns();
+        outlet.send(trips.measurement(k, sent))?;
+        let received = await_reply(&inlet, wait, k, sent + REPLY_TIMEOUT.as_nanos() as u64)?;
+        if trips.is_recorded(k) {
+            round_trips.saturating_record(received - sent);
+        }
+    }
+    Ok(Percentiles::of(&round_trips))
+}
+
+/// Wait for the chain to connect: b and c subscribed.
+fn await_relays(node: &Node<ipc::Ipc>, prefix: &str) -> anyhow::Result<()> {
     use iceoryx2::prelude::PortFactory;
+    let (_, measurements) =
+        ipc::open_topic::<Measurement>(node, prefix, topic::MEASUREMENT, Delivery::Overwrite)?;
+    let (_, estimates) =
+        ipc::open_topic::<Estimate>(node, prefix, topic::ESTIMATE, Delivery::Overwrite)?;
     let start = monotonic_ns();
-    while svc.dynamic_config().number_of_subscribers() < 1
-        || est.dynamic_config().number_of_subscribers() < 1
+    while measurements.dynamic_config().number_of_subscribers() < 1
+        || estimates.dynamic_config().number_of_subscribers() < 1
     {
         anyhow::ensure!(
             monotonic_ns() - start < 10_000_000_000,
@@ -266,129 +307,176 @@ fn origin(
         );
         std::thread::sleep(Duration::from_millis(2));
     }
-    let t0 = monotonic_ns() + 50_000_000;
-    for k in 0..=total {
-        let due = t0 + k * period;
-        if wait.strategy == WaitStrategy::Event {
-            sleep_until_ns(due);
-        } else {
-            sleep_until_ns(due.saturating_sub(wait.prewake_ns));
-            while monotonic_ns() < due {
-                std::hint::spin_loop();
-            }
-        }
-        let sent = monotonic_ns();
-        outlet.send(Measurement {
-            seq: k,
-            stamp_ns: sent,
-            flags: if k == total { FLAG_END } else { 0 },
-            ..Measurement::default()
-        })?;
-        let deadline = sent + 5_000_000_000;
-        'reply: loop {
-            while let Some(c) = inlet.try_receive()? {
-                if c.seq == k {
-                    if k >= WARMUP && k < total {
-                        hist.saturating_record(monotonic_ns() - sent);
-                    }
-                    break 'reply;
-                }
-            }
-            anyhow::ensure!(monotonic_ns() < deadline, "no reply to {k} within 5 s");
-            wait.wait(
-                inlet.listener(),
-                || inlet.has_samples(),
-                || inlet.drain(),
-                None,
-                deadline,
-            )?;
+    Ok(())
+}
+
+/// Sleep to `due`; spinning strategies sleep to `prewake` before and spin the rest.
+fn sleep_until(due: u64, wait: &WaitPolicy) {
+    if wait.strategy == WaitStrategy::Event {
+        sleep_until_ns(due);
+    } else {
+        sleep_until_ns(due.saturating_sub(wait.prewake_ns));
+        while monotonic_ns() < due {
+            std::hint::spin_loop();
         }
     }
-    Ok(Percentiles::of(&hist))
+}
+
+/// When the reply to trip `k` arrived.
+fn await_reply(
+    inlet: &Inlet<Command>,
+    wait: &WaitPolicy,
+    k: u64,
+    deadline: u64,
+) -> anyhow::Result<u64> {
+    loop {
+        while let Some(c) = inlet.try_receive()? {
+            if c.seq == k {
+                return Ok(monotonic_ns());
+            }
+        }
+        anyhow::ensure!(monotonic_ns() < deadline, "no reply to {k} within 5 s");
+        wait.wait(
+            inlet.listener(),
+            || inlet.has_samples(),
+            || inlet.drain(),
+            None,
+            deadline,
+        )?;
+    }
+}
+
+/// One configuration's chain: its socket directory and its iceoryx2 prefix,
+/// both private to this process.
+struct Chain {
+    transport: &'static str,
+    wait: &'static str,
+    dir: PathBuf,
+    prefix: String,
+}
+
+impl Chain {
+    fn new(index: usize, (transport, wait): (&'static str, &'static str)) -> anyhow::Result<Chain> {
+        let pid = std::process::id();
+        let dir = std::env::temp_dir().join(format!("nbeam-transport-{pid}-{index}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir)
+            .with_context(|| format!("creating the socket directory {}", dir.display()))?;
+        Ok(Chain {
+            transport,
+            wait,
+            dir,
+            prefix: format!("nbeam-bench/{pid}-{index}"),
+        })
+    }
+
+    fn spawn_relay(&self, args: &Args, exe: &Path, role: &str) -> anyhow::Result<Child> {
+        Process::new(exe)
+            .args(["--role", role, "--transport", self.transport])
+            .args(["--wait", self.wait, "--prefix", &self.prefix])
+            .arg("--dir")
+            .arg(&self.dir)
+            .arg("--period-us")
+            .arg(args.period_us.to_string())
+            .spawn()
+            .with_context(|| format!("starting relay {role} ({})", exe.display()))
+    }
+
+    /// Start relays c and b, run side a here, and wait for the relays to end
+    /// (or end them, if side a failed).
+    fn measure(&self, args: &Args, exe: &Path) -> anyhow::Result<Percentiles> {
+        let mut relays = Vec::new();
+        let result = ["c", "b"]
+            .into_iter()
+            .try_for_each(|role| {
+                relays.push(self.spawn_relay(args, exe, role)?);
+                anyhow::Ok(())
+            })
+            .and_then(|()| self.origin(args));
+        for mut relay in relays {
+            if result.is_err() {
+                let _ = relay.kill();
+            }
+            let _ = relay.wait();
+        }
+        result
+    }
+
+    fn origin(&self, args: &Args) -> anyhow::Result<Percentiles> {
+        least_timer_slack();
+        if self.transport == "uds" {
+            // Give the relays time to bind their sockets.
+            std::thread::sleep(Duration::from_millis(200));
+            origin_uds(args, &self.dir)
+        } else {
+            origin_iox(args, &policy(self.wait), &self.prefix)
+        }
+    }
+}
+
+impl Drop for Chain {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// How many times longer the UDS round trip is than each iceoryx2 one, at
+/// p50 and p99, printed and returned.
+fn uds_over_iceoryx2(rows: &[Value]) -> serde_json::Map<String, Value> {
+    let find = |t: &str, w: &str| {
+        rows.iter()
+            .find(|r| r["transport"] == t && r["wait"] == w)
+            .map(|r| &r["round_trip_us"])
+    };
+    let mut ratios = serde_json::Map::new();
+    let Some(uds) = find("uds", "event") else {
+        return ratios;
+    };
+    for w in ["event", "hybrid", "spin"] {
+        let Some(iox) = find("iceoryx2", w) else {
+            continue;
+        };
+        let r = |k: &str| uds[k].as_f64().zip(iox[k].as_f64()).map(|(u, i)| u / i);
+        ratios.insert(
+            format!("uds_over_iceoryx2_{w}"),
+            json!({"p50": r("p50"), "p99": r("p99")}),
+        );
+        println!(
+            "UDS / iceoryx2 {w}: p50 ×{}  p99 ×{}",
+            cell(&json!(r("p50")), 2),
+            cell(&json!(r("p99")), 2)
+        );
+    }
+    ratios
 }
 
 fn run(args: &Args) -> anyhow::Result<()> {
-    let exe = std::env::current_exe()?;
-    let configs = [
-        ("iceoryx2", "event"),
-        ("iceoryx2", "hybrid"),
-        ("iceoryx2", "spin"),
-        ("uds", "event"),
-    ];
-    let mut rows = Vec::new();
+    create_parent(&args.out)?;
+    let exe = std::env::current_exe().context("locating this program to start the relays")?;
     println!(
         "{:>9} {:>7} | {:>8} {:>8} {:>8} {:>9}  (round trip a→b→c→a, µs, period {} µs)",
         "transport", "wait", "p50", "p99", "p99.9", "max", args.period_us
     );
-    for (i, (transport, wait)) in configs.iter().enumerate() {
-        let dir = std::env::temp_dir().join(format!("nbeam-transport-{}-{i}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir)?;
-        let prefix = format!("nbeam-bench/{}-{i}", std::process::id());
-        let mut children = Vec::new();
-        for role in ["c", "b"] {
-            children.push(
-                Process::new(&exe)
-                    .args([
-                        "--role",
-                        role,
-                        "--transport",
-                        transport,
-                        "--wait",
-                        wait,
-                        "--prefix",
-                        &prefix,
-                    ])
-                    .arg("--dir")
-                    .arg(&dir)
-                    .arg("--period-us")
-                    .arg(args.period_us.to_string())
-                    .spawn()
-                    .context("starting a relay")?,
-            );
-        }
-        if *transport == "uds" {
-            std::thread::sleep(Duration::from_millis(200));
-        }
-        let result = origin(args, transport, wait, &dir, &prefix);
-        for mut c in children {
-            let _ = c.wait();
-        }
-        let _ = std::fs::remove_dir_all(&dir);
-        let p = result?;
+    let mut rows = Vec::new();
+    for (i, config) in CONFIGS.into_iter().enumerate() {
+        let (transport, wait) = config;
+        let p = Chain::new(i, config)?.measure(args, &exe)?;
         println!(
             "{:>9} {:>7} | {:>8.1} {:>8.1} {:>8.1} {:>9.1}",
             transport, wait, p.p50, p.p99, p.p999, p.max
         );
         rows.push(json!({"transport": transport, "wait": wait, "round_trip_us": p}));
     }
-    let find = |t: &str, w: &str| {
-        rows.iter()
-            .find(|r| r["transport"] == t && r["wait"] == w)
-            .map(|r| r["round_trip_us"].clone())
-    };
-    let mut ratios = serde_json::Map::new();
-    if let Some(uds) = find("uds", "event") {
-        for w in ["event", "hybrid", "spin"] {
-            if let Some(iox) = find("iceoryx2", w) {
-                let r = |k: &str| uds[k].as_f64().zip(iox[k].as_f64()).map(|(u, i)| u / i);
-                ratios.insert(
-                    format!("uds_over_iceoryx2_{w}"),
-                    json!({"p50": r("p50"), "p99": r("p99")}),
-                );
-                println!(
-                    "UDS / iceoryx2 {w}: p50 ×{}  p99 ×{}",
-                    cell(&json!(r("p50")), 2),
-                    cell(&json!(r("p99")), 2)
-                );
-            }
-        }
-    }
-    let result: Value = json!({"bench": "transport", "machine": machine(), "n": args.n, "period_us": args.period_us, "runs": rows, "ratios": ratios});
-    std::fs::write(&args.json, serde_json::to_string_pretty(&result)?)
-        .with_context(|| format!("writing {}", args.json.display()))?;
-    println!("results written to {}", args.json.display());
-    Ok(())
+    let ratios = uds_over_iceoryx2(&rows);
+    let result = json!({
+        "bench": "transport",
+        "machine": machine(),
+        "n": args.n,
+        "period_us": args.period_us,
+        "runs": rows,
+        "ratios": ratios,
+    });
+    write_results(&args.out, &result)
 }
 
 fn main() -> ExitCode {

@@ -10,31 +10,13 @@ use anyhow::Context;
 
 use nbeam_shared::ipc::{self, topic, Ipc};
 use nbeam_shared::samples::{Command as CommandSample, Estimate, Measurement, PlantTruth};
+pub use nbeam_shared::Role;
 use nbeam_shared::Scenario;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Role {
-    Logger,
-    Controller,
-    Estimator,
-    Plant,
-}
 
 /// Start order: the plant first, so that the services it publishes and
 /// subscribes to carry its own layouts and can be checked before anything
 /// else opens them; it waits for the start request, so nothing is lost.
 pub const ROLES: [Role; 4] = [Role::Plant, Role::Logger, Role::Controller, Role::Estimator];
-
-impl Role {
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            Role::Logger => "logger",
-            Role::Controller => "controller",
-            Role::Estimator => "estimator",
-            Role::Plant => "plant",
-        }
-    }
-}
 
 /// A spawned role.
 pub struct Process {
@@ -47,12 +29,8 @@ pub struct Process {
 /// The command line of a role: from `[processes.<role>]`, or this very
 /// executable's hidden `node <role>` subcommand.
 pub fn command_line(scenario: &Scenario, role: Role) -> anyhow::Result<Vec<String>> {
-    match scenario
-        .processes
-        .get(role.as_str())
-        .and_then(|p| p.command.as_ref())
-    {
-        Some(command) => Ok(command.clone()),
+    match scenario.settings(role).command {
+        Some(command) => Ok(command),
         None => {
             let exe = std::env::current_exe().context("locating the supervisor executable")?;
             Ok(vec![
@@ -155,7 +133,7 @@ const EXPECT: [Expect; 4] = [
 pub enum HandshakeError {
     #[error("the {role} process exited during start-up ({status}); see {log}")]
     Exited {
-        role: &'static str,
+        role: Role,
         status: String,
         log: String,
     },
@@ -196,15 +174,13 @@ pub fn handshake(
         events.push(ipc::open_event(node, prefix, e.topic)?.1);
     }
     let (_, control) = ipc::open_event(node, prefix, topic::CONTROL)?;
-    let notifier = control
-        .notifier_builder()
-        .create()
-        .map_err(|e| ipc::IpcError {
-            service: ipc::service_name_of(prefix, topic::CONTROL),
-            action: "create notifier",
-            detail: format!("{e:?}"),
-            incompatible_type: false,
-        })?;
+    let notifier = control.notifier_builder().create().map_err(|e| {
+        ipc::IpcError::new(
+            &ipc::service_name_of(prefix, topic::CONTROL),
+            "create notifier",
+            e,
+        )
+    })?;
 
     use iceoryx2::prelude::PortFactory;
     let started = Instant::now();
@@ -212,7 +188,7 @@ pub fn handshake(
         for p in processes.iter_mut() {
             if let Ok(Some(status)) = p.child.try_wait() {
                 return Err(HandshakeError::Exited {
-                    role: p.role.as_str(),
+                    role: p.role,
                     status: status.to_string(),
                     log: p.log.display().to_string(),
                 });
@@ -260,11 +236,12 @@ pub fn handshake(
         if missing.is_empty() {
             notifier
                 .notify_with_custom_event_id(iceoryx2::prelude::EventId::new(ipc::control::START))
-                .map_err(|e| ipc::IpcError {
-                    service: ipc::service_name_of(prefix, topic::CONTROL),
-                    action: "notify start",
-                    detail: format!("{e:?}"),
-                    incompatible_type: false,
+                .map_err(|e| {
+                    ipc::IpcError::new(
+                        &ipc::service_name_of(prefix, topic::CONTROL),
+                        "notify start",
+                        e,
+                    )
                 })?;
             return Ok(());
         }

@@ -7,6 +7,7 @@
 //! reports the processes leave in the run directory.
 
 pub mod compat;
+mod decide;
 pub mod launch;
 pub mod run_dir;
 pub mod summary;
@@ -18,6 +19,7 @@ pub use summary::PipelineOutcome;
 use std::path::PathBuf;
 
 use nbeam_shared::config::{ClockMode, WaitStrategy};
+use nbeam_shared::exit::Exit;
 
 /// What the user asked `supervisor run` for.
 #[derive(Debug, Clone)]
@@ -28,19 +30,6 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
-}
-
-/// Exit statuses of `supervisor run`.
-pub mod exit {
-    pub const OK: u8 = 0;
-    pub const FAILURE: u8 = 1;
-    pub const CONFIG: u8 = 2;
-    /// A process failed (crashed, hung, or exited with an error).
-    pub const PROCESS_FAILED: u8 = 3;
-    /// Every process ended cleanly but samples were lost.
-    pub const SAMPLES_LOST: u8 = 4;
-    /// Stopped by SIGINT or SIGTERM.
-    pub const INTERRUPTED: u8 = 130;
 }
 
 use std::time::{Duration, Instant};
@@ -144,7 +133,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
     let ports = launch::Ports {
         prefix: &prefix,
         delivery,
-        logger_listens: resolved.wait_strategy("logger") != WaitStrategy::Poll,
+        logger_listens: resolved.settings(Role::Logger).wait.strategy != WaitStrategy::Poll,
     };
     if let Err(e) = launch::handshake(&node, &ports, &mut processes, startup, &|| {
         node.wait(Duration::ZERO).is_err()
@@ -158,7 +147,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
             )
         });
     }
-    let policy = |role: Role| resolved.restart_of(role.as_str());
+    let rule = |role: Role| resolved.settings(role).restart;
     let mut respawn =
         |role: Role| launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir);
     let (ending, exits, restarts) = watch::watch(
@@ -168,7 +157,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         resolved.timing.steps(),
         options.progress,
         watch::Restarter {
-            policy: &policy,
+            rule: &rule,
             spawn: &mut respawn,
         },
     )?;
@@ -176,33 +165,61 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
     let cleaned = cleaned_before + clean_dead_nodes();
     let outcome = summary::build(
         &resolved,
-        &run_dir,
-        &prefix,
+        summary::RunFacts {
+            run_dir: &run_dir,
+            prefix: &prefix,
+            wall_s: wall,
+            cleaned_nodes: cleaned,
+        },
         summary::Watched {
             ending: &ending,
             exits: &exits,
             restarts: &restarts,
         },
-        wall,
-        cleaned,
     );
     let path = run_dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&outcome.summary).context("serialising the summary")?;
+    let text = outcome
+        .summary
+        .to_json_pretty()
+        .context("serialising the summary")?;
     std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
     Ok(outcome)
 }
 
 impl PipelineOutcome {
     /// The exit status of `supervisor run`.
-    pub fn exit_code(&self) -> u8 {
+    pub fn exit_code(&self) -> Exit {
         match &self.ending {
-            watch::Ending::Interrupted => exit::INTERRUPTED,
-            watch::Ending::ProcessFailed { .. } => exit::PROCESS_FAILED,
-            watch::Ending::Completed if !self.all_clean => exit::PROCESS_FAILED,
-            watch::Ending::Completed if self.samples_lost > 0 => exit::SAMPLES_LOST,
-            watch::Ending::Completed => exit::OK,
+            watch::Ending::Interrupted => Exit::Interrupted,
+            watch::Ending::ProcessFailed { .. } => Exit::ProcessFailed,
+            watch::Ending::Completed if !self.all_clean => Exit::ProcessFailed,
+            watch::Ending::Completed if self.samples_lost > 0 => Exit::SamplesLost,
+            watch::Ending::Completed => Exit::Success,
         }
     }
+}
+
+/// The exit status for a run or check that could not finish: a bad
+/// configuration, a process that failed before the pipeline started (it
+/// exited before opening its services, or during the handshake), or any
+/// other failure.
+pub fn exit_status(err: &anyhow::Error) -> Exit {
+    for cause in err.chain() {
+        if cause.is::<nbeam_shared::ConfigError>() {
+            return Exit::Config;
+        }
+        let exited = matches!(
+            cause.downcast_ref(),
+            Some(launch::HandshakeError::Exited { .. })
+        ) || matches!(
+            cause.downcast_ref(),
+            Some(compat::CompatError::Exited { .. })
+        );
+        if exited {
+            return Exit::ProcessFailed;
+        }
+    }
+    Exit::Failure
 }
 
 /// `supervisor check`: validate the scenario, start only the plant, check its

@@ -5,10 +5,14 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
+use nbeam_shared::config::RestartRule;
 use nbeam_shared::ipc::{self, control, topic, Inlet, Ipc};
 use nbeam_shared::samples::PlantStatus;
 
-use super::launch::{Process, Role};
+use nbeam_shared::Role;
+
+use super::decide::{self, Escalation, ExitFacts, OnExit};
+use super::launch::Process;
 
 /// How long the other roles get to finish after the plant ends or a stop is
 /// requested, before SIGTERM; and after SIGTERM, before SIGKILL.
@@ -108,7 +112,7 @@ fn signal(p: &Process, sig: i32) {
 /// A process the supervisor started again after it failed.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Restart {
-    pub role: &'static str,
+    pub role: Role,
     /// How the failed instance ended.
     pub how: String,
     /// The plant's last reported period when the failure was seen (it
@@ -120,15 +124,53 @@ pub struct Restart {
     pub new_pid: u32,
 }
 
-/// A failed process waiting for its backoff: when it is due, how it ended,
-/// the plant's last period then, its pid.
-type PendingRestart = (Instant, String, Option<u64>, u32);
+/// A failed process waiting for its backoff.
+struct Pending {
+    due: Instant,
+    how: String,
+    /// The plant's last reported period when it failed.
+    tick: Option<u64>,
+    old_pid: u32,
+}
 
-/// Restarting failed processes: the policy per role and how to start one.
+/// Restarting failed processes: the rule per role and how to start one.
 pub struct Restarter<'a> {
-    /// `(max_restarts, first backoff s)` for the roles restarted on failure.
-    pub policy: &'a dyn Fn(Role) -> Option<(u32, f64)>,
+    pub rule: &'a dyn Fn(Role) -> Option<RestartRule>,
     pub spawn: &'a mut dyn FnMut(Role) -> anyhow::Result<Process>,
+}
+
+/// What the watch has seen so far.
+struct Watcher<'p, 'r> {
+    processes: &'p mut [Process],
+    restarter: Restarter<'r>,
+    started: Instant,
+    restarts: Vec<Restart>,
+    restart_count: Vec<u32>,
+    pending: Vec<Option<Pending>>,
+    exits: Vec<Option<Exit>>,
+    ending: Option<Ending>,
+    last_tick: Option<u64>,
+    stop_sent_at: Option<Instant>,
+    term_sent_at: Option<Instant>,
+}
+
+fn progress_bar(steps: u64) -> ProgressBar {
+    let bar = ProgressBar::new(steps);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} periods  t = {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar
+}
+
+fn show(bar: &ProgressBar, s: &PlantStatus) {
+    bar.set_position(s.seq + 1);
+    bar.set_message(format!(
+        "{:.2} s, loop latency p99 {:.0} µs, deadline misses {}",
+        s.t,
+        s.loop_latency_p99_ns as f64 / 1000.0,
+        s.deadline_misses
+    ));
 }
 
 /// Watch until every child has exited.
@@ -140,241 +182,242 @@ pub fn watch(
     show_progress: bool,
     restarter: Restarter<'_>,
 ) -> anyhow::Result<(Ending, Vec<Exit>, Vec<Restart>)> {
-    let Restarter { policy, spawn } = restarter;
-    let watch_started = Instant::now();
-    let mut restarts: Vec<Restart> = Vec::new();
-    let mut restart_count: Vec<u32> = processes.iter().map(|_| 0).collect();
-    let mut pending: Vec<Option<PendingRestart>> = processes.iter().map(|_| None).collect();
-    let mut last_tick: Option<u64> = None;
     let status = Inlet::<PlantStatus>::open(node, prefix, topic::STATUS, ipc::Delivery::Overwrite)?;
     let (_, control_service) = ipc::open_event(node, prefix, topic::CONTROL)?;
     let stopper = control_service
         .notifier_builder()
         .create()
         .map_err(|e| anyhow::anyhow!("{prefix}/control: create notifier: {e:?}"))?;
-    let bar = show_progress.then(|| {
-        let bar = ProgressBar::new(steps);
-        bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} periods  t = {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        bar
-    });
-
-    let mut exits: Vec<Option<Exit>> = processes.iter().map(|_| None).collect();
-    let mut ending: Option<Ending> = None;
-    let mut stop_sent_at: Option<Instant> = None;
-    let mut term_sent_at: Option<Instant> = None;
+    let bar = show_progress.then(|| progress_bar(steps));
+    let n = processes.len();
+    let mut w = Watcher {
+        processes,
+        restarter,
+        started: Instant::now(),
+        restarts: Vec::new(),
+        restart_count: vec![0; n],
+        pending: (0..n).map(|_| None).collect(),
+        exits: vec![None; n],
+        ending: None,
+        last_tick: None,
+        stop_sent_at: None,
+        term_sent_at: None,
+    };
     let mut interrupted = false;
-
     loop {
-        let mut failed: Option<(Role, String)> = None;
         // Sleep through the node so SIGINT/SIGTERM to the supervisor are seen.
         if interrupted {
             std::thread::sleep(POLL);
         } else if node.wait(POLL).is_err() {
             interrupted = true;
-            ending.get_or_insert(Ending::Interrupted);
+            w.ending.get_or_insert(Ending::Interrupted);
         }
-
-        for (i, p) in processes.iter_mut().enumerate() {
-            if exits[i].is_some() || pending[i].is_some() {
-                continue;
-            }
-            if let Ok(Some(st)) = p.child.try_wait() {
-                let signalled = term_sent_at.map(|_| "SIGTERM");
-                let exit = Exit {
-                    role: p.role,
-                    pid: p.child.id(),
-                    status: Some(st),
-                    signalled_by_supervisor: signalled,
-                };
-                let ok = st.success();
-                let may_restart = !ok
-                    && ending.is_none()
-                    && stop_sent_at.is_none()
-                    && policy(p.role).is_some_and(|(max, _)| restart_count[i] < max);
-                if may_restart {
-                    let (_, backoff) = policy(p.role).unwrap_or((0, 0.0));
-                    let delay = backoff * f64::from(1u32 << restart_count[i].min(16));
-                    pending[i] = Some((
-                        Instant::now() + Duration::from_secs_f64(delay),
-                        exit.describe(),
-                        last_tick,
-                        exit.pid,
-                    ));
-                    continue;
-                }
-                if !ok && ending.is_none() && failed.is_none() {
-                    failed = Some((p.role, exit.describe()));
-                }
-                if p.role == Role::Plant && ok && stop_sent_at.is_none() {
-                    // The plant ended the run; the others finish on its end marker.
-                    stop_sent_at = Some(Instant::now());
-                }
-                exits[i] = Some(exit);
-            }
-        }
-        if let Some((role, how)) = failed {
-            ending = Some(match stalled(processes, &exits) {
-                Some(stopped) => Ending::ProcessFailed {
-                    role: stopped,
-                    how: format!(
-                        "was stopped (SIGSTOP or similar) and stalled the pipeline; then the {} process failed: {how}",
-                        role.as_str()
-                    ),
-                    tick: last_tick,
-                },
-                None => Ending::ProcessFailed {
-                    role,
-                    how,
-                    tick: last_tick,
-                },
-            });
-        }
-
-        for i in 0..processes.len() {
-            let ended = ending.is_some() || stop_sent_at.is_some();
-            let due = pending[i]
-                .as_ref()
-                .is_some_and(|(at, ..)| ended || Instant::now() >= *at);
-            if !due {
-                continue;
-            }
-            let Some((_, how, tick, old_pid)) = pending[i].take() else {
-                continue;
-            };
-            if ending.is_some() || stop_sent_at.is_some() {
-                // The run ended meanwhile: the failure stands as it was.
-                exits[i] = Some(Exit {
-                    role: processes[i].role,
-                    pid: old_pid,
-                    status: processes[i].child.try_wait().ok().flatten(),
-                    signalled_by_supervisor: None,
-                });
-                continue;
-            }
-            // The dead instance's ports must go before the new one takes them.
-            super::clean_dead_nodes();
-            match spawn(processes[i].role) {
-                Ok(new) => {
-                    restart_count[i] += 1;
-                    restarts.push(Restart {
-                        role: new.role.as_str(),
-                        how,
-                        tick,
-                        at_s: watch_started.elapsed().as_secs_f64(),
-                        old_pid,
-                        new_pid: new.child.id(),
-                    });
-                    processes[i] = new;
-                }
-                Err(e) => {
-                    ending = Some(Ending::ProcessFailed {
-                        role: processes[i].role,
-                        how: format!("{how}; restarting it failed: {e:#}"),
-                        tick: last_tick,
-                    });
-                    exits[i] = Some(Exit {
-                        role: processes[i].role,
-                        pid: old_pid,
-                        status: processes[i].child.try_wait().ok().flatten(),
-                        signalled_by_supervisor: None,
-                    });
-                }
-            }
-        }
-
-        let mut last = None;
+        w.reap();
+        w.restart_due();
         while let Ok(Some(s)) = status.try_receive() {
-            last_tick = Some(s.seq);
-            last = Some(s);
-        }
-        if let Some(bar) = &bar {
-            if let Some(s) = last {
-                bar.set_position(s.seq + 1);
-                bar.set_message(format!(
-                    "{:.2} s, loop latency p99 {:.0} µs, deadline misses {}",
-                    s.t,
-                    s.loop_latency_p99_ns as f64 / 1000.0,
-                    s.deadline_misses
-                ));
+            w.last_tick = Some(s.seq);
+            if let Some(bar) = &bar {
+                show(bar, &s);
             }
         }
-
-        if exits.iter().all(Option::is_some) && pending.iter().all(Option::is_none) {
+        if w.exits.iter().all(Option::is_some) && w.pending.iter().all(Option::is_none) {
             break;
         }
-
-        // A stop is due: ask the plant to end the run at its next tick.
-        if ending.is_some() && stop_sent_at.is_none() {
+        w.stop_if_due(|| {
             let _ =
                 stopper.notify_with_custom_event_id(iceoryx2::prelude::EventId::new(control::STOP));
-            stop_sent_at = Some(Instant::now());
-            if matches!(ending, Some(Ending::ProcessFailed { .. })) {
-                // A broken pipeline cannot finish on its own: terminate the rest.
-                for (i, p) in processes.iter().enumerate() {
-                    if exits[i].is_none() {
-                        signal(p, libc::SIGTERM);
-                    }
-                }
-                term_sent_at = Some(Instant::now());
-            }
-        }
-        if let Some(at) = stop_sent_at {
-            if term_sent_at.is_none() && at.elapsed() >= GRACE {
-                if ending.is_none() {
-                    let grace = GRACE.as_secs_f64();
-                    ending = Some(match stalled(processes, &exits) {
-                        Some(stopped) => Ending::ProcessFailed {
-                            role: stopped,
-                            how: format!(
-                                "was stopped (SIGSTOP or similar) and did not finish within {grace:.0} s of the end of the run"
-                            ),
-                            tick: last_tick,
-                        },
-                        None => Ending::ProcessFailed {
-                            role: processes
-                                .iter()
-                                .enumerate()
-                                .find(|(i, _)| exits[*i].is_none())
-                                .map(|(_, p)| p.role)
-                                .unwrap_or(Role::Logger),
-                            how: format!("did not finish within {grace:.0} s of the end of the run"),
-                            tick: last_tick,
-                        },
-                    });
-                }
-                for (i, p) in processes.iter().enumerate() {
-                    if exits[i].is_none() {
-                        signal(p, libc::SIGTERM);
-                    }
-                }
-                term_sent_at = Some(Instant::now());
-            }
-        }
-        if let Some(at) = term_sent_at {
-            if at.elapsed() >= TERM_GRACE {
-                for (i, p) in processes.iter_mut().enumerate() {
-                    if exits[i].is_none() {
-                        signal(p, libc::SIGKILL);
-                        let st = p.child.wait().ok();
-                        exits[i] = Some(Exit {
-                            role: p.role,
-                            pid: p.child.id(),
-                            status: st,
-                            signalled_by_supervisor: Some("SIGKILL"),
-                        });
-                    }
-                }
-            }
-        }
+        });
+        w.escalate();
     }
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
-    let exits = exits.into_iter().flatten().collect();
-    Ok((ending.unwrap_or(Ending::Completed), exits, restarts))
+    let exits = w.exits.into_iter().flatten().collect();
+    Ok((w.ending.unwrap_or(Ending::Completed), exits, w.restarts))
+}
+
+impl Watcher<'_, '_> {
+    fn facts(&self, i: usize, success: bool, failure_known: bool) -> ExitFacts {
+        let role = self.processes[i].role;
+        ExitFacts {
+            role,
+            success,
+            ended: self.ending.is_some(),
+            stopping: self.stop_sent_at.is_some(),
+            failure_known,
+            restarts_used: self.restart_count[i],
+            rule: (self.restarter.rule)(role),
+        }
+    }
+
+    /// Collect the children that exited and decide what each exit means.
+    fn reap(&mut self) {
+        let mut failed: Option<(Role, String)> = None;
+        for i in 0..self.processes.len() {
+            if self.exits[i].is_some() || self.pending[i].is_some() {
+                continue;
+            }
+            let p = &mut self.processes[i];
+            let Ok(Some(st)) = p.child.try_wait() else {
+                continue;
+            };
+            let exit = Exit {
+                role: p.role,
+                pid: p.child.id(),
+                status: Some(st),
+                signalled_by_supervisor: self.term_sent_at.map(|_| "SIGTERM"),
+            };
+            match decide::on_exit(self.facts(i, st.success(), failed.is_some())) {
+                OnExit::Restart { after } => {
+                    self.pending[i] = Some(Pending {
+                        due: Instant::now() + after,
+                        how: exit.describe(),
+                        tick: self.last_tick,
+                        old_pid: exit.pid,
+                    });
+                    continue;
+                }
+                OnExit::Fail => failed = Some((exit.role, exit.describe())),
+                OnExit::RunEnded => self.stop_sent_at = Some(Instant::now()),
+                OnExit::Record => {}
+            }
+            self.exits[i] = Some(exit);
+        }
+        if let Some((role, how)) = failed {
+            let (role, how) = decide::blame(role, &how, stalled(self.processes, &self.exits));
+            self.ending = Some(Ending::ProcessFailed {
+                role,
+                how,
+                tick: self.last_tick,
+            });
+        }
+    }
+
+    /// Start again the failed children whose backoff is over; if the run
+    /// ended meanwhile, their failure stands as it was.
+    fn restart_due(&mut self) {
+        for i in 0..self.processes.len() {
+            let over = self.ending.is_some() || self.stop_sent_at.is_some();
+            let due = self.pending[i]
+                .as_ref()
+                .is_some_and(|p| over || Instant::now() >= p.due);
+            if !due {
+                continue;
+            }
+            let Some(pending) = self.pending[i].take() else {
+                continue;
+            };
+            if over {
+                self.record_failed(i, pending.old_pid);
+                continue;
+            }
+            // The dead instance's ports must go before the new one takes them.
+            super::clean_dead_nodes();
+            match (self.restarter.spawn)(self.processes[i].role) {
+                Ok(new) => {
+                    self.restart_count[i] += 1;
+                    self.restarts.push(Restart {
+                        role: new.role,
+                        how: pending.how,
+                        tick: pending.tick,
+                        at_s: self.started.elapsed().as_secs_f64(),
+                        old_pid: pending.old_pid,
+                        new_pid: new.child.id(),
+                    });
+                    self.processes[i] = new;
+                }
+                Err(e) => {
+                    self.ending = Some(Ending::ProcessFailed {
+                        role: self.processes[i].role,
+                        how: format!("{}; restarting it failed: {e:#}", pending.how),
+                        tick: self.last_tick,
+                    });
+                    self.record_failed(i, pending.old_pid);
+                }
+            }
+        }
+    }
+
+    fn record_failed(&mut self, i: usize, old_pid: u32) {
+        let p = &mut self.processes[i];
+        self.exits[i] = Some(Exit {
+            role: p.role,
+            pid: old_pid,
+            status: p.child.try_wait().ok().flatten(),
+            signalled_by_supervisor: None,
+        });
+    }
+
+    /// Once the ending is decided, ask the plant to end the run at its next
+    /// tick; a failed pipeline cannot finish on its own, so the rest is
+    /// terminated at once.
+    fn stop_if_due(&mut self, request_stop: impl FnOnce()) {
+        if self.ending.is_none() || self.stop_sent_at.is_some() {
+            return;
+        }
+        request_stop();
+        self.stop_sent_at = Some(Instant::now());
+        if matches!(self.ending, Some(Ending::ProcessFailed { .. })) {
+            self.signal_running(libc::SIGTERM);
+            self.term_sent_at = Some(Instant::now());
+        }
+    }
+
+    fn running(&self) -> Vec<usize> {
+        (0..self.processes.len())
+            .filter(|&i| self.exits[i].is_none())
+            .collect()
+    }
+
+    fn signal_running(&self, sig: i32) {
+        for i in self.running() {
+            signal(&self.processes[i], sig);
+        }
+    }
+
+    /// Children that do not finish after the stop get SIGTERM, then SIGKILL.
+    fn escalate(&mut self) {
+        let since = |t: Option<Instant>| t.map(|t| t.elapsed());
+        match decide::escalation(
+            since(self.stop_sent_at),
+            since(self.term_sent_at),
+            GRACE,
+            TERM_GRACE,
+        ) {
+            Escalation::Wait => {}
+            Escalation::Terminate => {
+                if self.ending.is_none() {
+                    let running: Vec<Role> = self
+                        .running()
+                        .into_iter()
+                        .map(|i| self.processes[i].role)
+                        .collect();
+                    let stopped = stalled(self.processes, &self.exits);
+                    let (role, how) = decide::blame_overdue(&running, stopped, GRACE);
+                    self.ending = Some(Ending::ProcessFailed {
+                        role,
+                        how,
+                        tick: self.last_tick,
+                    });
+                }
+                self.signal_running(libc::SIGTERM);
+                self.term_sent_at = Some(Instant::now());
+            }
+            Escalation::Kill => {
+                for i in self.running() {
+                    let p = &mut self.processes[i];
+                    signal(p, libc::SIGKILL);
+                    let st = p.child.wait().ok();
+                    self.exits[i] = Some(Exit {
+                        role: p.role,
+                        pid: p.child.id(),
+                        status: st,
+                        signalled_by_supervisor: Some("SIGKILL"),
+                    });
+                }
+            }
+        }
+    }
 }
 
 /// Stop and reap every child (used when start-up fails).

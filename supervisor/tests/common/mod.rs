@@ -38,8 +38,21 @@ pub fn exclusive() -> MutexGuard<'static, ()> {
     MACHINE.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// This test binary's iceoryx2 domain: every pipeline a test starts lives
+/// in it, so suites of other checkouts on the machine do not interfere.
+pub fn domain() -> &'static nbeam_testkit::Domain {
+    nbeam_testkit::Domain::shared()
+}
+
+/// The supervisor binary, to be started in this test binary's domain.
+pub fn supervisor_command() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
+    domain().isolate(&mut cmd);
+    cmd
+}
+
 pub fn supervisor(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+    supervisor_command()
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
@@ -79,19 +92,11 @@ impl Drop for Scratch {
 }
 
 /// Entries of the directories where iceoryx2 keeps a run's resources.
+/// The iceoryx2 files of this test binary's domain.
 pub fn ipc_entries() -> BTreeSet<String> {
-    let mut set = BTreeSet::new();
-    for dir in ["/dev/shm", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
-        if let Ok(rd) = std::fs::read_dir(dir) {
-            for e in rd.flatten() {
-                set.insert(format!("{dir}/{}", e.file_name().to_string_lossy()));
-            }
-        }
-    }
-    set
+    domain().run_entries()
 }
 
-/// Processes still alive among `pids`.
 pub fn alive(pids: &[u32]) -> Vec<u32> {
     pids.iter()
         .copied()

@@ -1,0 +1,134 @@
+//! Fig. 3d/4d/7d: the deflection of the beam as a heat map.
+
+use std::ops::Range;
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::scales::{fmt_tick, time_span};
+use super::style::{self, DARK, GRAY, T_AXIS};
+use super::{render, titled, Area, DynResult, FigureInfo};
+use crate::data::Trajectory;
+use crate::ReportError;
+
+/// A diverging colour map: blue for negative, white at zero, red for positive.
+fn diverging(v: f64) -> RGBColor {
+    let v = v.clamp(-1.0, 1.0);
+    let (neg, mid, pos) = (
+        [59.0, 76.0, 192.0],
+        [247.0, 247.0, 247.0],
+        [180.0, 4.0, 38.0],
+    );
+    let (a, b, f) = if v < 0.0 {
+        (mid, neg, -v)
+    } else {
+        (mid, pos, v)
+    };
+    let c = |i: usize| (a[i] + (b[i] - a[i]) * f).round() as u8;
+    RGBColor(c(0), c(1), c(2))
+}
+
+/// Fig. 3d/4d/7d: the deflection `w(x, t) = Q(t) sin(πx)` of the beam
+/// (one Galerkin mode, `Q = x1`) as a heat map over the beam and time.
+pub fn plot_deflection(tr: &Trajectory, info: &FigureInfo, path: &Path) -> Result<(), ReportError> {
+    let q = tr.deflection();
+    render(path, |root| {
+        let area = titled(
+            root,
+            &format!("{}: deflection w(x, t) = Q(t) sin(πx), Q = x1", info.label),
+        )?;
+        let (main, bar) = area.split_horizontally(area.dim_in_pixel().0 - 150);
+        let wmax = q
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        let wmax = if wmax > 0.0 { wmax } else { 1.0 };
+        heat_map(&main, time_span(&tr.t), q, wmax, info.settling_time)?;
+        colour_bar(&bar, wmax)
+    })
+}
+
+/// `w` over time and the beam, with `t_s` where the run settles.
+fn heat_map(
+    area: &Area,
+    t: Range<f64>,
+    q: &[f64],
+    wmax: f64,
+    settling_time: Option<f64>,
+) -> DynResult {
+    let mut chart = ChartBuilder::on(area)
+        .margin(20)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(t.clone(), 0.0..1.0)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.disable_mesh()
+        .x_desc(T_AXIS)
+        .y_desc("position along the beam x (dimensionless)")
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v));
+    style::axes(&mut mesh).draw()?;
+    chart.draw_series(cells(t, q, wmax))?;
+    if let Some(ts) = settling_time {
+        chart
+            .draw_series(style::dashed((ts, 0.0), (ts, 1.0), DARK))?
+            .label(format!("t_s = {ts:.3}"))
+            .legend(style::dashed_key(DARK));
+        style::legend(&mut chart, SeriesLabelPosition::UpperRight)?;
+    }
+    Ok(())
+}
+
+/// The heat map's cells: up to 600 columns in time, each from the sample
+/// nearest its middle, by 80 rows along the beam.
+fn cells(t: Range<f64>, q: &[f64], wmax: f64) -> Vec<Rectangle<(f64, f64)>> {
+    let (nt, nx) = (q.len().clamp(1, 600), 80usize);
+    let dt = (t.end - t.start) / nt as f64;
+    let mut cells = Vec::with_capacity(nt * nx);
+    for j in 0..nt {
+        let ta = t.start + j as f64 * dt;
+        let k = ((j as f64 + 0.5) / nt as f64 * q.len() as f64) as usize;
+        let qj = q
+            .get(k.min(q.len().saturating_sub(1)))
+            .copied()
+            .unwrap_or(0.0);
+        for i in 0..nx {
+            let xa = i as f64 / nx as f64;
+            let xb = (i + 1) as f64 / nx as f64;
+            let w = qj * (std::f64::consts::PI * 0.5 * (xa + xb)).sin();
+            let color = if w.is_finite() {
+                diverging(w / wmax)
+            } else {
+                GRAY
+            };
+            cells.push(Rectangle::new([(ta, xa), (ta + dt, xb)], color.filled()));
+        }
+    }
+    cells
+}
+
+/// The colour scale from `-wmax` to `wmax`.
+fn colour_bar(area: &Area, wmax: f64) -> DynResult {
+    let mut scale = ChartBuilder::on(area)
+        .margin_top(20)
+        .margin_bottom(70)
+        .margin_right(10)
+        .y_label_area_size(80)
+        .build_cartesian_2d(0.0..1.0, -wmax..wmax)?;
+    let mut mesh = scale.configure_mesh();
+    mesh.disable_mesh()
+        .disable_x_axis()
+        .y_desc("w (dimensionless)")
+        .y_label_formatter(&|v| fmt_tick(*v));
+    style::axes(&mut mesh).draw()?;
+    let steps = 200;
+    scale.draw_series((0..steps).map(|i| {
+        let a = -wmax + 2.0 * wmax * i as f64 / steps as f64;
+        let b = -wmax + 2.0 * wmax * (i + 1) as f64 / steps as f64;
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            diverging(0.5 * (a + b) / wmax).filled(),
+        )
+    }))?;
+    Ok(())
+}

@@ -1,0 +1,128 @@
+//! Each role's settings, resolved once from the scenario: defaults filled in
+//! by mode and role, so that no process re-derives them from its name.
+
+use super::*;
+use crate::role::Role;
+use crate::wait::WaitPolicy;
+
+/// `(max_restarts, first backoff)` of a role restarted on failure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestartRule {
+    pub max_restarts: u32,
+    /// Seconds before the first restart, doubled for each later one.
+    pub backoff_s: f64,
+}
+
+/// Everything a role's process and its supervisor need to know about it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RoleSettings {
+    pub role: Role,
+    /// A foreign program replacing the project's own process.
+    pub command: Option<Vec<String>>,
+    pub wait: WaitPolicy,
+    /// A polling role's time between looks at its inputs.
+    pub poll_ns: u64,
+    /// The real-time options to apply, timer slack defaulted for processes
+    /// that sleep to deadlines in real time.
+    pub realtime: Option<ProcessConfig>,
+    /// Seconds without input after which the role gives up on its producer.
+    pub input_timeout_s: f64,
+    pub restart: Option<RestartRule>,
+}
+
+fn us_to_ns(us: f64) -> u64 {
+    (us * 1000.0) as u64
+}
+
+impl ProcessesConfig {
+    pub fn get(&self, role: Role) -> Option<&ProcessConfig> {
+        match role {
+            Role::Plant => self.plant.as_ref(),
+            Role::Estimator => self.estimator.as_ref(),
+            Role::Controller => self.controller.as_ref(),
+            Role::Logger => self.logger.as_ref(),
+        }
+    }
+}
+
+/// The wait strategy a role uses when its section names none.
+pub fn default_wait(role: Role, mode: ClockMode) -> WaitStrategy {
+    match (role, mode) {
+        // In real time a polling logger keeps its wake-ups off the loop's
+        // path (each publish then wakes only the next stage). In lockstep
+        // the logger waking on every sample keeps both vCPUs out of their
+        // idle halt, which makes every hand-off cheaper: a polling logger
+        // there halved the throughput.
+        (Role::Logger, ClockMode::Realtime) => WaitStrategy::Poll,
+        (_, ClockMode::Realtime) => WaitStrategy::Hybrid,
+        (_, ClockMode::Lockstep) => WaitStrategy::Event,
+    }
+}
+
+impl Scenario {
+    /// The settings of `role`, defaults resolved.
+    pub fn settings(&self, role: Role) -> RoleSettings {
+        let cfg = self.processes.get(role);
+        let strategy = cfg
+            .and_then(|p| p.wait)
+            .unwrap_or(default_wait(role, self.pipeline.mode));
+        let wait = WaitPolicy {
+            strategy,
+            prewake_ns: us_to_ns(cfg.and_then(|c| c.prewake_us).unwrap_or(DEFAULT_PREWAKE_US)),
+            spin_ns: us_to_ns(cfg.and_then(|c| c.spin_us).unwrap_or(DEFAULT_SPIN_US)),
+        };
+        RoleSettings {
+            role,
+            command: cfg.and_then(|p| p.command.clone()),
+            wait,
+            poll_ns: us_to_ns(cfg.and_then(|c| c.poll_us).unwrap_or(DEFAULT_POLL_US)),
+            realtime: self.realtime_options(cfg, strategy),
+            input_timeout_s: cfg
+                .and_then(|p| p.input_timeout)
+                .unwrap_or(self.pipeline.input_timeout),
+            restart: cfg
+                .filter(|p| p.restart == RestartPolicy::OnFailure)
+                .map(|p| RestartRule {
+                    max_restarts: p.max_restarts,
+                    backoff_s: p.restart_backoff,
+                }),
+        }
+    }
+
+    /// A process that sleeps to deadlines in real time gets a small timer
+    /// slack unless it names one: the normal 50 µs would eat most of the
+    /// pre-wake margin.
+    fn realtime_options(
+        &self,
+        cfg: Option<&ProcessConfig>,
+        strategy: WaitStrategy,
+    ) -> Option<ProcessConfig> {
+        let mut cfg = cfg.cloned();
+        let sleeps_to_deadlines = matches!(strategy, WaitStrategy::Hybrid | WaitStrategy::Spin);
+        if self.pipeline.mode == ClockMode::Realtime && sleeps_to_deadlines {
+            let c = cfg.get_or_insert_with(Default::default);
+            c.timer_slack_ns = c.timer_slack_ns.or(Some(DEFAULT_TIMER_SLACK_NS));
+        }
+        cfg
+    }
+
+    /// Whether the plant is the project's simulated beam (which publishes truth).
+    pub fn simulated_plant(&self) -> bool {
+        self.processes
+            .plant
+            .as_ref()
+            .is_none_or(|p| p.command.is_none())
+    }
+}
+
+impl Scenario {
+    /// The wait strategy of the role named `role` (see [`Scenario::settings`]).
+    pub fn wait_strategy(&self, role: Role) -> WaitStrategy {
+        self.settings(role).wait.strategy
+    }
+
+    /// A polling role's interval between looks at its inputs (µs).
+    pub fn poll_us(&self, role: Role) -> f64 {
+        self.settings(role).poll_ns as f64 / 1000.0
+    }
+}

@@ -1,0 +1,54 @@
+//! The exit statuses of every binary of the project, defined once: the
+//! supervisor's, the tuner's and each pipeline process's.
+
+use std::process::ExitCode;
+
+/// What a process's exit status says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Exit {
+    /// Every process ended cleanly and no sample was lost.
+    Success = 0,
+    /// Anything else.
+    Failure = 1,
+    /// The configuration (scenario, tuning file, command line) is invalid.
+    Config = 2,
+    /// A pipeline process failed.
+    ProcessFailed = 3,
+    /// Samples were lost.
+    SamplesLost = 4,
+    /// Interrupted by SIGINT or SIGTERM (128 + SIGINT).
+    Interrupted = 130,
+}
+
+impl Exit {
+    pub fn code(self) -> u8 {
+        self as u8
+    }
+}
+
+impl From<Exit> for ExitCode {
+    fn from(e: Exit) -> ExitCode {
+        ExitCode::from(e.code())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_documented_statuses_are_distinct() {
+        let all = [
+            Exit::Success,
+            Exit::Failure,
+            Exit::Config,
+            Exit::ProcessFailed,
+            Exit::SamplesLost,
+            Exit::Interrupted,
+        ];
+        let codes: std::collections::BTreeSet<u8> = all.iter().map(|e| e.code()).collect();
+        assert_eq!(codes.len(), all.len());
+        assert_eq!(Exit::Interrupted.code(), 128 + libc::SIGINT as u8);
+    }
+}

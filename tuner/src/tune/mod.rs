@@ -1,0 +1,377 @@
+//! The tuning loop: the swarm proposes gains, trials cost them.
+
+use std::cell::RefCell;
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use nbeam_shared::Scenario;
+
+use crate::config::{Plan, TuningFile};
+use crate::cost::{CostModel, Evaluation, Status, Trial};
+use crate::pso::{self, StopReason};
+use crate::space::{Dimension, Value};
+
+mod batch;
+
+use batch::run_batch;
+
+/// Where trials run.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum TrialMode {
+    /// `inproc::run` on the current rayon pool, one trial per task.
+    Inproc,
+    /// Whole lockstep pipelines, `jobs` at a time.
+    Pipeline { jobs: usize },
+}
+
+impl TrialMode {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            TrialMode::Inproc => "inproc",
+            TrialMode::Pipeline { .. } => "pipeline",
+        }
+    }
+}
+
+pub struct Options<'a> {
+    pub mode: TrialMode,
+    /// Pipeline trials make their run directories under `<dir>/trials/`.
+    pub dir: PathBuf,
+    /// Keep the run directories of pipeline trials that succeeded (those
+    /// that failed are always kept).
+    pub keep_trials: bool,
+    /// Set it to stop after the current generation.
+    pub stop: Option<&'a AtomicBool>,
+}
+
+/// One costed trial.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialRow {
+    /// `None` for the baseline, the scenario's own gains.
+    pub generation: Option<u32>,
+    pub particle: usize,
+    pub position: Vec<f64>,
+    pub values: Vec<Value>,
+    pub evaluation: Evaluation,
+}
+
+/// What the observer is told as the tuning goes.
+pub enum Event<'a> {
+    Baseline(&'a TrialRow),
+    Generation {
+        index: u32,
+        rows: &'a [TrialRow],
+        best: &'a TrialRow,
+        improved: bool,
+        trials: u64,
+        elapsed_s: f64,
+    },
+}
+
+/// Why the tuning could not go on.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    #[error(transparent)]
+    Pso(#[from] pso::PsoError),
+    #[error("every trial of generation {generation} failed to run, so the pipeline itself is broken; the first said: {first}")]
+    AllFailed { generation: String, first: String },
+}
+
+/// Everything a tuning found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Report {
+    pub baseline: Option<TrialRow>,
+    pub history: Vec<TrialRow>,
+    pub best: Option<TrialRow>,
+    pub generations: u32,
+    /// Trials of the swarm (the baseline not included).
+    pub trials: u64,
+    pub stop: StopReason,
+    /// The scenario's own gains lie inside the search space.
+    pub scenario_inside: bool,
+    pub cost_model: CostModel,
+    pub wall_s: f64,
+}
+
+impl Report {
+    /// Every trial run, the baseline included, per second of the whole tuning.
+    pub fn trials_per_second(&self) -> f64 {
+        let n = self.trials + u64::from(self.baseline.is_some());
+        n as f64 / self.wall_s.max(1e-9)
+    }
+
+    pub fn failed_trials(&self) -> usize {
+        self.history
+            .iter()
+            .filter(|r| {
+                matches!(
+                    r.evaluation.status,
+                    Status::Failed | Status::Panicked | Status::NonFinite
+                )
+            })
+            .count()
+    }
+
+    /// Whether the tuning ended before its planned generations because it
+    /// was interrupted.
+    pub fn interrupted(&self) -> bool {
+        matches!(self.stop, StopReason::Requested | StopReason::Aborted)
+    }
+}
+
+/// The scenario's own values of the searched parameters.
+pub fn values_of(plan: &Plan, s: &Scenario) -> Vec<Value> {
+    plan.space
+        .dimensions
+        .iter()
+        .map(|d| match d {
+            Dimension::Continuous { gain, .. } => Value::Real(gain.get(s).unwrap_or(f64::NAN)),
+            Dimension::Discrete { exponent, .. } => {
+                let (p, q) = exponent.get(s).unwrap_or((0, 0));
+                Value::Ratio(p, q)
+            }
+        })
+        .collect()
+}
+
+/// Tune the file's scenario by the plan.
+pub fn tune(
+    file: &TuningFile,
+    plan: &Plan,
+    options: &Options<'_>,
+    observer: &mut dyn FnMut(Event<'_>),
+) -> Result<Report, TuneError> {
+    let started = Instant::now();
+    let base = &file.scenario;
+    let (scenario_point, scenario_inside) = plan.space.point_of(base);
+    let (baseline, model) = run_baseline(base, plan, options, &scenario_point)?;
+    let Some(baseline) = baseline else {
+        return Ok(Report {
+            baseline: None,
+            history: Vec::new(),
+            best: None,
+            generations: 0,
+            trials: 0,
+            stop: StopReason::Aborted,
+            scenario_inside,
+            cost_model: model,
+            wall_s: started.elapsed().as_secs_f64(),
+        });
+    };
+    observer(Event::Baseline(&baseline));
+
+    let initial = if plan.include_scenario {
+        vec![scenario_point]
+    } else {
+        Vec::new()
+    };
+    let search = Search {
+        base,
+        plan,
+        options,
+        model: &model,
+        started,
+    };
+    let (outcome, found) = search.run(&initial, observer)?;
+    Ok(Report {
+        baseline: Some(baseline),
+        history: found.history,
+        best: found.best,
+        generations: outcome.generations,
+        trials: outcome.trials,
+        stop: outcome.stop,
+        scenario_inside,
+        cost_model: model,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The trial of the scenario's own gains, costed (`None` if it was
+/// interrupted), and the cost model of the search, which it completes.
+fn run_baseline(
+    base: &Scenario,
+    plan: &Plan,
+    options: &Options<'_>,
+    point: &[f64],
+) -> Result<(Option<TrialRow>, CostModel), TuneError> {
+    let trials = run_batch(
+        options,
+        &["baseline".to_string()],
+        std::slice::from_ref(base),
+    );
+    check_pipeline_runs(&options.mode, "baseline", &trials)?;
+    let mut model = CostModel::new(base, &plan.constraints);
+    if plan.constraints.uc_inf_max_from_scenario {
+        // The baseline sets the limit, which it meets by construction; a
+        // baseline without a finite peak leaves the search unconstrained.
+        if let Some(Trial::Ran(r)) = trials.first() {
+            model.uc_inf_max = Some(r.uc_inf).filter(|u| u.is_finite() && *u > 0.0);
+        }
+    }
+    let row = trials
+        .first()
+        .and_then(|t| model.evaluate(t))
+        .map(|evaluation| TrialRow {
+            generation: None,
+            particle: 0,
+            position: point.to_vec(),
+            values: values_of(plan, base),
+            evaluation,
+        });
+    Ok((row, model))
+}
+
+/// A batch of pipeline trials that all failed to run means the pipeline
+/// itself is broken, and no search can go on.
+fn check_pipeline_runs(
+    mode: &TrialMode,
+    generation: &str,
+    trials: &[Trial],
+) -> Result<(), TuneError> {
+    let all_failed = matches!(mode, TrialMode::Pipeline { .. })
+        && !trials.is_empty()
+        && trials.iter().all(|t| matches!(t, Trial::Failed(_)));
+    match trials.first() {
+        Some(Trial::Failed(first)) if all_failed => Err(TuneError::AllFailed {
+            generation: generation.to_string(),
+            first: first.clone(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// What the swarm's generations have found so far.
+#[derive(Default)]
+struct Found {
+    history: Vec<TrialRow>,
+    /// The rows of the generation just evaluated, until it is recorded.
+    pending: Vec<TrialRow>,
+    best: Option<TrialRow>,
+    trials: u64,
+    error: Option<TuneError>,
+}
+
+impl Found {
+    /// Take the evaluated generation into the history; where its rows start.
+    fn record(&mut self, generation: &pso::Generation<'_>) -> usize {
+        let rows = std::mem::take(&mut self.pending);
+        if generation.improved {
+            self.best = rows
+                .iter()
+                .find(|r| same_bits(&r.position, generation.best_position))
+                .cloned();
+        }
+        self.trials += rows.len() as u64;
+        let start = self.history.len();
+        self.history.extend(rows);
+        start
+    }
+}
+
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The swarm's search, each generation a batch of trials.
+struct Search<'a> {
+    base: &'a Scenario,
+    plan: &'a Plan,
+    options: &'a Options<'a>,
+    model: &'a CostModel,
+    started: Instant,
+}
+
+impl Search<'_> {
+    fn run(
+        &self,
+        initial: &[Vec<f64>],
+        observer: &mut dyn FnMut(Event<'_>),
+    ) -> Result<(pso::Outcome, Found), TuneError> {
+        let found = RefCell::new(Found::default());
+        let space = &self.plan.space;
+        let outcome = pso::minimise(
+            &self.plan.settings,
+            &space.lower(),
+            &space.upper(),
+            initial,
+            |g, xs| self.evaluate(&mut found.borrow_mut(), g, xs),
+            |generation| {
+                let mut found = found.borrow_mut();
+                let start = found.record(generation);
+                self.notify(&found, start, generation, observer);
+                self.flow()
+            },
+        )?;
+        let mut found = found.into_inner();
+        match found.error.take() {
+            Some(e) => Err(e),
+            None => Ok((outcome, found)),
+        }
+    }
+
+    /// Cost one generation's positions; `None` abandons the search (a trial
+    /// was interrupted, or the pipeline cannot run).
+    fn evaluate(&self, found: &mut Found, g: u32, xs: &[Vec<f64>]) -> Option<Vec<f64>> {
+        let labels: Vec<String> = (0..xs.len()).map(|i| format!("g{g:04}-p{i:04}")).collect();
+        let scenarios: Vec<Scenario> = xs
+            .iter()
+            .map(|x| self.plan.space.apply(self.base, x))
+            .collect();
+        let trials = run_batch(self.options, &labels, &scenarios);
+        if let Err(e) = check_pipeline_runs(&self.options.mode, &g.to_string(), &trials) {
+            found.error = Some(e);
+            return None;
+        }
+        let rows = self.rows(g, xs, &trials)?;
+        let costs = rows.iter().map(|r| r.evaluation.cost).collect();
+        found.pending = rows;
+        Some(costs)
+    }
+
+    /// The costed rows of a generation; `None` if a trial was interrupted.
+    fn rows(&self, g: u32, xs: &[Vec<f64>], trials: &[Trial]) -> Option<Vec<TrialRow>> {
+        xs.iter()
+            .zip(trials)
+            .enumerate()
+            .map(|(i, (x, t))| {
+                Some(TrialRow {
+                    generation: Some(g),
+                    particle: i,
+                    position: x.clone(),
+                    values: self.plan.space.values(x),
+                    evaluation: self.model.evaluate(t)?,
+                })
+            })
+            .collect()
+    }
+
+    fn notify(
+        &self,
+        found: &Found,
+        start: usize,
+        generation: &pso::Generation<'_>,
+        observer: &mut dyn FnMut(Event<'_>),
+    ) {
+        if let Some(best) = &found.best {
+            observer(Event::Generation {
+                index: generation.index,
+                rows: &found.history[start..],
+                best,
+                improved: generation.improved,
+                trials: found.trials,
+                elapsed_s: self.started.elapsed().as_secs_f64(),
+            });
+        }
+    }
+
+    /// Whether the caller has asked the search to stop.
+    fn flow(&self) -> ControlFlow<()> {
+        if self.options.stop.is_some_and(|s| s.load(Ordering::SeqCst)) {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+}
