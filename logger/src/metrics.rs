@@ -123,8 +123,9 @@ pub struct Lemma1Check {
     /// First time after which the variable stays within `sliding_band`.
     pub reached_at: Option<f64>,
     pub respected: bool,
-    /// It starts at zero: respected at t = 0 whatever follows.
-    #[serde(default)]
+    /// It starts at zero: respected at t = 0 whatever follows (written only
+    /// when it does).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub trivial: bool,
 }
 

@@ -2,6 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
+use nbeam_logger::csv::HEADER as TRAJECTORY_HEADER;
+use nbeam_shared::record::StepRecord;
+
 use super::ReportError;
 
 /// `trajectory.csv` as columns, one entry per control period. NaN where the
@@ -32,21 +35,31 @@ impl Trajectory {
         self.t.is_empty()
     }
 
+    /// The columns in `trajectory.csv`'s order after `seq`, which is also
+    /// that of [`StepRecord::digest_fields`].
+    fn columns_mut(&mut self) -> [&mut Vec<f64>; 13] {
+        [
+            &mut self.t,
+            &mut self.x1,
+            &mut self.x2,
+            &mut self.d,
+            &mut self.y,
+            &mut self.x1_hat,
+            &mut self.x2_hat,
+            &mut self.k1_hat,
+            &mut self.u_c,
+            &mut self.u,
+            &mut self.d_hat,
+            &mut self.s,
+            &mut self.s2,
+        ]
+    }
+
     /// Append one period.
-    pub fn push(&mut self, r: &nbeam_shared::record::StepRecord) {
-        self.t.push(r.t);
-        self.x1.push(r.x[0]);
-        self.x2.push(r.x[1]);
-        self.d.push(r.d);
-        self.y.push(r.y);
-        self.x1_hat.push(r.x_hat[0]);
-        self.x2_hat.push(r.x_hat[1]);
-        self.k1_hat.push(r.k1_hat);
-        self.u_c.push(r.u_c);
-        self.u.push(r.u);
-        self.d_hat.push(r.d_hat);
-        self.s.push(r.s);
-        self.s2.push(r.s2);
+    pub fn push(&mut self, r: &StepRecord) {
+        for (column, v) in self.columns_mut().into_iter().zip(r.digest_fields()) {
+            column.push(v);
+        }
     }
 
     /// Whether the run has the plant's true state (a simulated plant).
@@ -178,21 +191,14 @@ impl Csv {
 /// Read `trajectory.csv` (the columns of `supervisor simulate --csv`).
 pub fn read_trajectory(path: &Path) -> Result<Trajectory, ReportError> {
     let csv = Csv::read(path)?;
-    Ok(Trajectory {
-        t: csv.floats("t")?,
-        x1: csv.floats("x1")?,
-        x2: csv.floats("x2")?,
-        d: csv.floats("d")?,
-        y: csv.floats("y")?,
-        x1_hat: csv.floats("x1_hat")?,
-        x2_hat: csv.floats("x2_hat")?,
-        k1_hat: csv.floats("k1_hat")?,
-        u_c: csv.floats("u_c")?,
-        u: csv.floats("u")?,
-        d_hat: csv.floats("d_hat")?,
-        s: csv.floats("s")?,
-        s2: csv.floats("s2")?,
-    })
+    let mut tr = Trajectory::default();
+    let names = TRAJECTORY_HEADER
+        .split(',')
+        .skip_while(|&name| name == "seq");
+    for (column, name) in tr.columns_mut().into_iter().zip(names) {
+        *column = csv.floats(name)?;
+    }
+    Ok(tr)
 }
 
 /// Per-tick timing derived from the topics' stamps, in microseconds.
@@ -246,6 +252,8 @@ pub fn timing_from_stamps(
 
 #[cfg(test)]
 mod tests {
+    use nbeam_logger::csv::RecordWriter;
+
     use super::*;
 
     #[test]
@@ -258,6 +266,50 @@ mod tests {
         assert_eq!(tr.settling_time(0.1), Some(2.0));
         assert_eq!(tr.settling_time(2.0), Some(0.0));
         assert_eq!(tr.settling_time(1e-4), None);
+    }
+
+    /// Period `k`'s value in column `c` (1 for `t`, 13 for `s2`).
+    fn value(c: u64, k: u64) -> f64 {
+        (10 * c + k) as f64 + 0.5
+    }
+
+    fn record(k: u64) -> StepRecord {
+        let v = |c| value(c, k);
+        StepRecord {
+            seq: k,
+            t: v(1),
+            x: [v(2), v(3)],
+            d: v(4),
+            y: v(5),
+            x_hat: [v(6), v(7)],
+            k1_hat: v(8),
+            u_c: v(9),
+            u: v(10),
+            d_hat: v(11),
+            s: v(12),
+            s2: v(13),
+        }
+    }
+
+    #[test]
+    fn the_trajectory_reads_back_into_the_fields_it_was_written_from() {
+        let path = std::env::temp_dir().join(format!("nbeam-report-{}.csv", std::process::id()));
+        let mut w = RecordWriter::create(&path).expect("create");
+        let mut pushed = Trajectory::default();
+        for r in (0..3).map(record) {
+            w.write(&r).expect("write");
+            pushed.push(&r);
+        }
+        w.finish().expect("finish");
+        let read = read_trajectory(&path);
+        std::fs::remove_file(&path).expect("remove");
+        let read = read.expect("read");
+        let column = |c| (0..3).map(|k| value(c, k)).collect::<Vec<_>>();
+        assert_eq!(read.x2, column(3));
+        assert_eq!(read.x1_hat, column(6));
+        assert_eq!(read.u_c, column(9));
+        assert_eq!(read.s2, column(13));
+        assert_eq!(read, pushed);
     }
 
     #[test]

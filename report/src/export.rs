@@ -6,13 +6,11 @@
 //! was lost is reported, not an error.
 
 use std::collections::HashMap;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
-use nbeam_logger::csv::RecordWriter;
+use nbeam_logger::csv::{CsvFile, CsvRow};
 use nbeam_logger::mcap_log::{CommandMsg, EstimateMsg, MeasurementMsg, TruthMsg};
 use nbeam_shared::ipc::topic;
 use nbeam_shared::record::StepRecord;
@@ -151,93 +149,21 @@ pub struct Export {
     pub truncated: Option<String>,
 }
 
-// The logger's per-topic CSV columns (logger/src/process.rs).
-const MEASUREMENT_HEADER: &str = "seq,t,stamp_ns,y,x1_measured,x2_measured,u_applied,flags";
-const TRUTH_HEADER: &str = "seq,t,stamp_ns,x1,x2,d,u_applied,flags";
-const ESTIMATE_HEADER: &str = "seq,stamp_ns,x1_hat,x2_hat,k1_hat,p11,p22,p33,flags";
-const COMMAND_HEADER: &str = "seq,stamp_ns,u,d_hat,s,s2,flags";
-
-/// One row of a topic's CSV, formatted as the logger writes it.
-type Row<T> = fn(&mut BufWriter<File>, &T) -> std::io::Result<()>;
-
-/// Write `rows` under `header` to `out_dir/name`; the path and the number
-/// of rows written.
-fn write_csv<T>(
+/// Write `rows` to `out_dir/name` as the logger writes them; the path and
+/// the number of rows written.
+fn write_csv<T: CsvRow>(
     out_dir: &Path,
     name: &str,
-    header: &str,
     rows: &[T],
-    row: Row<T>,
 ) -> Result<(PathBuf, usize), ReportError> {
     let path = out_dir.join(name);
     let werr = ReportError::writing(&path);
-    let mut out = BufWriter::new(File::create(&path).map_err(&werr)?);
-    writeln!(out, "{header}").map_err(&werr)?;
+    let mut out = CsvFile::create(&path, T::HEADER).map_err(&werr)?;
     for r in rows {
-        row(&mut out, r).map_err(&werr)?;
+        out.write(r).map_err(&werr)?;
     }
     out.flush().map_err(&werr)?;
     Ok((path, rows.len()))
-}
-
-fn measurement_row(o: &mut BufWriter<File>, m: &MeasurementMsg) -> std::io::Result<()> {
-    writeln!(
-        o,
-        "{},{:?},{},{:?},{:?},{:?},{:?},{}",
-        m.seq,
-        m.t.0,
-        m.stamp_ns,
-        m.y.0,
-        m.x_measured[0].0,
-        m.x_measured[1].0,
-        m.u_applied.0,
-        m.flags
-    )
-}
-
-fn truth_row(o: &mut BufWriter<File>, t: &TruthMsg) -> std::io::Result<()> {
-    writeln!(
-        o,
-        "{},{:?},{},{:?},{:?},{:?},{:?},{}",
-        t.seq, t.t.0, t.stamp_ns, t.x[0].0, t.x[1].0, t.d.0, t.u_applied.0, t.flags
-    )
-}
-
-fn estimate_row(o: &mut BufWriter<File>, e: &EstimateMsg) -> std::io::Result<()> {
-    writeln!(
-        o,
-        "{},{},{:?},{:?},{:?},{:?},{:?},{:?},{}",
-        e.seq,
-        e.stamp_ns,
-        e.x_hat[0].0,
-        e.x_hat[1].0,
-        e.k1_hat.0,
-        e.p_diag[0].0,
-        e.p_diag[1].0,
-        e.p_diag[2].0,
-        e.flags
-    )
-}
-
-fn command_row(o: &mut BufWriter<File>, k: &CommandMsg) -> std::io::Result<()> {
-    writeln!(
-        o,
-        "{},{},{:?},{:?},{:?},{:?},{}",
-        k.seq, k.stamp_ns, k.u.0, k.d_hat.0, k.s.0, k.s2.0, k.flags
-    )
-}
-
-/// `trajectory.csv` of the joined topics, as the logger writes it.
-fn write_trajectory(out_dir: &Path, c: &McapContents) -> Result<(PathBuf, usize), ReportError> {
-    let path = out_dir.join("trajectory.csv");
-    let werr = ReportError::writing(&path);
-    let records = join(c);
-    let mut w = RecordWriter::create(&path).map_err(&werr)?;
-    for r in &records {
-        w.write(r).map_err(&werr)?;
-    }
-    w.finish().map_err(&werr)?;
-    Ok((path, records.len()))
 }
 
 /// Regenerate the per-topic CSVs and `trajectory.csv` of `run_dir` from its
@@ -255,29 +181,11 @@ pub fn export_csv(run_dir: &Path, out: Option<&Path>) -> Result<Export, ReportEr
     let out_dir = out.map_or_else(|| run_dir.join("export"), Path::to_path_buf);
     std::fs::create_dir_all(&out_dir).map_err(ReportError::writing(&out_dir))?;
     let files = vec![
-        write_csv(
-            &out_dir,
-            "measurement.csv",
-            MEASUREMENT_HEADER,
-            &c.measurements,
-            measurement_row,
-        )?,
-        write_csv(&out_dir, "truth.csv", TRUTH_HEADER, &c.truths, truth_row)?,
-        write_csv(
-            &out_dir,
-            "estimate.csv",
-            ESTIMATE_HEADER,
-            &c.estimates,
-            estimate_row,
-        )?,
-        write_csv(
-            &out_dir,
-            "command.csv",
-            COMMAND_HEADER,
-            &c.commands,
-            command_row,
-        )?,
-        write_trajectory(&out_dir, &c)?,
+        write_csv(&out_dir, "measurement.csv", &c.measurements)?,
+        write_csv(&out_dir, "truth.csv", &c.truths)?,
+        write_csv(&out_dir, "estimate.csv", &c.estimates)?,
+        write_csv(&out_dir, "command.csv", &c.commands)?,
+        write_csv(&out_dir, "trajectory.csv", &join(&c))?,
     ];
     Ok(Export {
         out_dir,

@@ -25,6 +25,20 @@ impl Exit {
     pub fn code(self) -> u8 {
         self as u8
     }
+
+    /// The status of a binary that failed with `error`: [`Exit::Config`]
+    /// when `C`, the binary's configuration error, caused it (with or
+    /// without context around it), otherwise [`Exit::Failure`].
+    pub fn for_failure<C>(error: &anyhow::Error) -> Exit
+    where
+        C: std::fmt::Display + std::fmt::Debug + Send + Sync + 'static,
+    {
+        if error.downcast_ref::<C>().is_some() {
+            Exit::Config
+        } else {
+            Exit::Failure
+        }
+    }
 }
 
 impl From<Exit> for ExitCode {
@@ -50,5 +64,20 @@ mod tests {
         let codes: std::collections::BTreeSet<u8> = all.iter().map(|e| e.code()).collect();
         assert_eq!(codes.len(), all.len());
         assert_eq!(Exit::Interrupted.code(), 128 + libc::SIGINT as u8);
+    }
+
+    #[test]
+    fn a_configuration_error_gives_the_config_status_even_under_context() {
+        use crate::ConfigError;
+        let parse = || ConfigError::Parse {
+            origin: "x.toml".to_string(),
+            message: "bad".to_string(),
+        };
+        let bare = anyhow::Error::new(parse());
+        let wrapped = anyhow::Error::new(parse()).context("loading the scenario");
+        let other = anyhow::anyhow!("the plant died");
+        assert_eq!(Exit::for_failure::<ConfigError>(&bare), Exit::Config);
+        assert_eq!(Exit::for_failure::<ConfigError>(&wrapped), Exit::Config);
+        assert_eq!(Exit::for_failure::<ConfigError>(&other), Exit::Failure);
     }
 }

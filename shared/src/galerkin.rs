@@ -81,6 +81,14 @@ mod tests {
         acc * h / 3.0
     }
 
+    fn beam(alpha: f64, beta: f64, lambda: f64) -> Coefficients {
+        coefficients(&BeamParameters {
+            alpha,
+            beta,
+            lambda,
+        })
+    }
+
     #[test]
     fn closed_form_integrals_match_quadrature() {
         // d^n/dx^n sin(πx) = π^n sin(πx + nπ/2)
@@ -105,11 +113,7 @@ mod tests {
 
     #[test]
     fn k1_is_pi_to_the_fourth_for_the_local_beam() {
-        let c = coefficients(&BeamParameters {
-            alpha: 0.0,
-            beta: 0.0,
-            lambda: 0.545,
-        });
+        let c = beam(0.0, 0.0, 0.545);
         assert!((c.k1 - PI.powi(4)).abs() < 1e-9);
         assert!((c.g + 2.0 * 0.545).abs() < 1e-12, "g = -2λ, got {}", c.g);
     }
@@ -117,11 +121,7 @@ mod tests {
     #[test]
     fn k1_follows_the_nonlocal_strain_gradient_closed_form() {
         for (alpha, beta) in [(0.1, 0.0), (0.0, 0.1), (0.2, 0.05), (0.05, 0.3)] {
-            let c = coefficients(&BeamParameters {
-                alpha,
-                beta,
-                lambda: 1.0,
-            });
+            let c = beam(alpha, beta, 1.0);
             let p2 = PI * PI;
             let expected = p2 * p2 * (1.0 + beta * beta * p2) / (1.0 + alpha * alpha * p2);
             assert!((c.k1 - expected).abs() < 1e-9 * expected);
@@ -133,11 +133,7 @@ mod tests {
     fn k2_of_the_printed_formula_is_pi4_over_4_whatever_alpha_and_beta() {
         // ERRATA 6: the paper's K2 = -19.97 cannot come from (45).
         for (alpha, beta) in [(0.0, 0.0), (0.3, 0.0), (0.0, 0.3), (0.2, 0.4)] {
-            let c = coefficients(&BeamParameters {
-                alpha,
-                beta,
-                lambda: 1.0,
-            });
+            let c = beam(alpha, beta, 1.0);
             assert!((c.k2 - PI.powi(4) / 4.0).abs() < 1e-9, "K2 = {}", c.k2);
         }
     }

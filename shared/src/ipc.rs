@@ -494,7 +494,7 @@ pub fn attach<'w, 'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::samples::Measurement;
+    use crate::samples::{Command, Measurement};
 
     fn prefix(tag: &str) -> String {
         format!("nbeam-test/{tag}/{}", std::process::id())
@@ -522,5 +522,38 @@ mod tests {
             got.push(m.seq);
         }
         assert_eq!(got, (0..n).collect::<Vec<_>>());
+    }
+
+    /// The kind is what a caller branches on: a peer built with other
+    /// sample types is a different fault from a broken transport.
+    #[test]
+    fn a_second_payload_type_on_one_service_is_incompatible_types() {
+        quiet_logging();
+        let node = node("ipc-types-test").expect("node");
+        let p = prefix("types");
+        let d = Delivery::Overwrite;
+        let _measurements = open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, d)
+            .expect("the first payload type creates the service");
+        let Err(e) = open_topic::<Command>(&node, &p, topic::MEASUREMENT, d) else {
+            panic!("a second payload type opened the service");
+        };
+        assert_eq!(e.kind, IpcErrorKind::IncompatibleTypes, "{e}");
+        assert_eq!(e.service, service_name_of(&p, topic::MEASUREMENT));
+    }
+
+    /// Likewise a peer in the other clock mode.
+    #[test]
+    fn a_second_delivery_on_one_service_is_incompatible_overflow() {
+        quiet_logging();
+        let node = node("ipc-overflow-test").expect("node");
+        let p = prefix("overflow");
+        let _overwrite =
+            open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, Delivery::Overwrite)
+                .expect("the first delivery creates the service");
+        let Err(e) = open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, Delivery::Lossless)
+        else {
+            panic!("a second delivery opened the service");
+        };
+        assert_eq!(e.kind, IpcErrorKind::IncompatibleOverflow, "{e}");
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Plain `#[repr(C)]` structs of 8-byte fields (and 4-byte flags with
 //! explicit padding), no pointers, so that a C, C++ or Python process lays
-//! them out byte for byte (see the README's table). Each carries a stable
+//! them out byte for byte (see the tables in docs/pipeline.md). Each carries a stable
 //! iceoryx2 type name; a peer must announce the same name, size and alignment
 //! or iceoryx2 refuses the connection. Stamps are CLOCK_MONOTONIC
 //! nanoseconds, comparable across the processes of one machine.
@@ -170,7 +170,7 @@ impl Command {
     }
 }
 
-/// One row of the README's ABI table.
+/// One row of an ABI table in docs/pipeline.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Field {
     pub name: &'static str,
@@ -184,7 +184,7 @@ macro_rules! layout {
     };
 }
 
-/// Field offsets of every sample, as the README documents them.
+/// Field offsets of every sample, as docs/pipeline.md documents them.
 pub fn layouts() -> [(&'static str, usize, &'static [Field]); 5] {
     [
         (
@@ -223,65 +223,98 @@ pub fn layouts() -> [(&'static str, usize, &'static [Field]); 5] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use core::mem::{align_of, offset_of, size_of};
+    use core::mem::align_of;
+
+    /// A field's name and offset.
+    type PinnedField = (&'static str, usize);
+
+    /// Every sample's size and field offsets, written out by hand: a foreign
+    /// peer is built against these numbers, so changing one breaks the ABI.
+    const PINNED: [(&str, usize, &[PinnedField]); 5] = [
+        (
+            "nbeam::Measurement",
+            64,
+            &[
+                ("seq", 0),
+                ("t", 8),
+                ("stamp_ns", 16),
+                ("y", 24),
+                ("x_measured", 32),
+                ("u_applied", 48),
+                ("flags", 56),
+                ("_pad", 60),
+            ],
+        ),
+        (
+            "nbeam::PlantTruth",
+            64,
+            &[
+                ("seq", 0),
+                ("t", 8),
+                ("stamp_ns", 16),
+                ("x", 24),
+                ("d", 40),
+                ("u_applied", 48),
+                ("flags", 56),
+                ("_pad", 60),
+            ],
+        ),
+        (
+            "nbeam::Estimate",
+            72,
+            &[
+                ("seq", 0),
+                ("stamp_ns", 8),
+                ("x_hat", 16),
+                ("k1_hat", 32),
+                ("p_diag", 40),
+                ("flags", 64),
+                ("_pad", 68),
+            ],
+        ),
+        (
+            "nbeam::Command",
+            56,
+            &[
+                ("seq", 0),
+                ("stamp_ns", 8),
+                ("u", 16),
+                ("d_hat", 24),
+                ("s", 32),
+                ("s2", 40),
+                ("flags", 48),
+                ("_pad", 52),
+            ],
+        ),
+        (
+            "nbeam::PlantStatus",
+            32,
+            &[
+                ("seq", 0),
+                ("t", 8),
+                ("loop_latency_p99_ns", 16),
+                ("deadline_misses", 24),
+            ],
+        ),
+    ];
 
     #[test]
-    fn measurement_layout_is_pinned() {
-        assert_eq!(size_of::<Measurement>(), 64);
-        assert_eq!(align_of::<Measurement>(), 8);
-        assert_eq!(offset_of!(Measurement, seq), 0);
-        assert_eq!(offset_of!(Measurement, t), 8);
-        assert_eq!(offset_of!(Measurement, stamp_ns), 16);
-        assert_eq!(offset_of!(Measurement, y), 24);
-        assert_eq!(offset_of!(Measurement, x_measured), 32);
-        assert_eq!(offset_of!(Measurement, u_applied), 48);
-        assert_eq!(offset_of!(Measurement, flags), 56);
-        assert_eq!(offset_of!(Measurement, _pad), 60);
-    }
-
-    #[test]
-    fn truth_layout_is_pinned() {
-        assert_eq!(size_of::<PlantTruth>(), 64);
-        assert_eq!(align_of::<PlantTruth>(), 8);
-        assert_eq!(offset_of!(PlantTruth, seq), 0);
-        assert_eq!(offset_of!(PlantTruth, t), 8);
-        assert_eq!(offset_of!(PlantTruth, stamp_ns), 16);
-        assert_eq!(offset_of!(PlantTruth, x), 24);
-        assert_eq!(offset_of!(PlantTruth, d), 40);
-        assert_eq!(offset_of!(PlantTruth, u_applied), 48);
-        assert_eq!(offset_of!(PlantTruth, flags), 56);
-    }
-
-    #[test]
-    fn estimate_layout_is_pinned() {
-        assert_eq!(size_of::<Estimate>(), 72);
-        assert_eq!(align_of::<Estimate>(), 8);
-        assert_eq!(offset_of!(Estimate, seq), 0);
-        assert_eq!(offset_of!(Estimate, stamp_ns), 8);
-        assert_eq!(offset_of!(Estimate, x_hat), 16);
-        assert_eq!(offset_of!(Estimate, k1_hat), 32);
-        assert_eq!(offset_of!(Estimate, p_diag), 40);
-        assert_eq!(offset_of!(Estimate, flags), 64);
-    }
-
-    #[test]
-    fn command_layout_is_pinned() {
-        assert_eq!(size_of::<Command>(), 56);
-        assert_eq!(align_of::<Command>(), 8);
-        assert_eq!(offset_of!(Command, seq), 0);
-        assert_eq!(offset_of!(Command, stamp_ns), 8);
-        assert_eq!(offset_of!(Command, u), 16);
-        assert_eq!(offset_of!(Command, d_hat), 24);
-        assert_eq!(offset_of!(Command, s), 32);
-        assert_eq!(offset_of!(Command, s2), 40);
-        assert_eq!(offset_of!(Command, flags), 48);
-    }
-
-    #[test]
-    fn status_layout_is_pinned() {
-        assert_eq!(size_of::<PlantStatus>(), 32);
-        assert_eq!(offset_of!(PlantStatus, loop_latency_p99_ns), 16);
-        assert_eq!(offset_of!(PlantStatus, deadline_misses), 24);
+    fn sample_layouts_are_pinned() {
+        for ((name, size, fields), (pinned_name, pinned_size, pinned)) in
+            layouts().iter().zip(PINNED)
+        {
+            assert_eq!((*name, *size), (pinned_name, pinned_size));
+            let offsets: Vec<(&str, usize)> = fields.iter().map(|f| (f.name, f.offset)).collect();
+            assert_eq!(offsets, pinned, "{name}");
+        }
+        let aligns = [
+            align_of::<Measurement>(),
+            align_of::<PlantTruth>(),
+            align_of::<Estimate>(),
+            align_of::<Command>(),
+            align_of::<PlantStatus>(),
+        ];
+        assert_eq!(aligns, [8; 5]);
     }
 
     #[test]
@@ -297,16 +330,19 @@ mod tests {
     }
 
     #[test]
-    fn readme_table_matches_the_layout() {
-        let readme = include_str!("../../docs/pipeline.md");
+    fn pipeline_doc_tables_match_the_layout() {
+        let doc = include_str!("../../docs/pipeline.md");
         for (name, size, fields) in layouts() {
             assert!(
-                readme.contains(&format!("`{name}` ({size} bytes")),
-                "README lacks the heading for {name} ({size} bytes)"
+                doc.contains(&format!("`{name}` ({size} bytes")),
+                "docs/pipeline.md lacks the heading for {name} ({size} bytes)"
             );
             for f in fields {
                 let row = format!("| `{}` | {} | {} |", f.name, f.offset, f.ty);
-                assert!(readme.contains(&row), "README lacks row {row} of {name}");
+                assert!(
+                    doc.contains(&row),
+                    "docs/pipeline.md lacks row {row} of {name}"
+                );
             }
         }
     }

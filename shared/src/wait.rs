@@ -3,14 +3,16 @@
 //! deadline until shortly before the input is due, poll for a bounded
 //! window, then fall back to blocking.
 
+use std::fmt::Debug;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::clock::{monotonic_ns, sleep_until_ns};
 use crate::config::WaitStrategy;
-use crate::ipc::{self, Ipc, IpcError, Wake};
+use crate::ipc::{self, Inlet, Ipc, IpcError, Wake};
 
 /// Polls between checks for SIGTERM/SIGINT while spinning.
 const SPINS_PER_SIGNAL_CHECK: u32 = 1 << 12;
@@ -91,6 +93,22 @@ impl WaitPolicy {
                 ipc::wait_one(listener, until(deadline_ns))
             }
         }
+    }
+
+    /// [`WaitPolicy::wait`] for the next sample of `inlet`.
+    pub fn wait_on<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        inlet: &Inlet<T>,
+        expected_ns: Option<u64>,
+        deadline_ns: u64,
+    ) -> Result<Wake, IpcError> {
+        self.wait(
+            inlet.listener(),
+            || inlet.has_samples(),
+            || inlet.drain(),
+            expected_ns,
+            deadline_ns,
+        )
     }
 }
 

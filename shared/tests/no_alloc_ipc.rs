@@ -7,53 +7,75 @@ use nbeam_testkit::alloc_count::{allocations, Counting};
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-use nbeam_shared::ipc::{self, topic, Delivery, Inlet, Outlet};
+use iceoryx2::prelude::Node;
+use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::config::WaitStrategy;
+use nbeam_shared::ipc::{self, topic, Delivery, Inlet, Ipc, Outlet};
 use nbeam_shared::samples::Measurement;
 use nbeam_shared::wait::WaitPolicy;
 
+/// An outlet and an inlet on a service of their own, connected: the first
+/// send connects the ports, so it is made and consumed here.
+struct Ports {
+    outlet: Outlet<Measurement>,
+    inlet: Inlet<Measurement>,
+    _node: Node<Ipc>,
+}
+
+impl Ports {
+    fn connected(tag: &str) -> Ports {
+        ipc::quiet_logging();
+        let node = ipc::node(format!("alloc-{tag}")).expect("node");
+        let prefix = format!("nbeam-test/alloc-{tag}/{}", std::process::id());
+        let d = Delivery::Overwrite;
+        let outlet = Outlet::open(&node, &prefix, topic::MEASUREMENT, d).expect("outlet");
+        let inlet = Inlet::open(&node, &prefix, topic::MEASUREMENT, d).expect("inlet");
+        let ports = Ports {
+            outlet,
+            inlet,
+            _node: node,
+        };
+        ports.send(0);
+        ports.discard_waiting();
+        ports.inlet.drain();
+        ports
+    }
+
+    fn send(&self, seq: u64) {
+        self.outlet
+            .send(Measurement {
+                seq,
+                ..Measurement::default()
+            })
+            .expect("send");
+    }
+
+    fn discard_waiting(&self) {
+        while self.inlet.try_receive().expect("receive").is_some() {}
+    }
+}
+
+fn a_second_from_now() -> u64 {
+    monotonic_ns() + 1_000_000_000
+}
+
 #[test]
 fn a_receiving_stage_allocates_nothing_per_period() {
-    ipc::quiet_logging();
-    let node = ipc::node("alloc-test").expect("node");
-    let prefix = format!("nbeam-test/alloc/{}", std::process::id());
-    let outlet =
-        Outlet::<Measurement>::open(&node, &prefix, topic::MEASUREMENT, Delivery::Overwrite)
-            .expect("outlet");
-    let inlet = Inlet::<Measurement>::open(&node, &prefix, topic::MEASUREMENT, Delivery::Overwrite)
-        .expect("inlet");
+    let ports = Ports::connected("spin");
     let spin = WaitPolicy {
-        strategy: nbeam_shared::config::WaitStrategy::Spin,
+        strategy: WaitStrategy::Spin,
         prewake_ns: 0,
         spin_ns: 0,
     };
-    // Warm up: the first send connects the ports.
-    outlet.send(Measurement::default()).expect("send");
-    while inlet.try_receive().expect("receive").is_some() {}
-    inlet.drain();
-
     let mut ours = 0;
     let mut sends = 0;
     for seq in 0..1000 {
-        sends += allocations(|| {
-            outlet
-                .send(Measurement {
-                    seq,
-                    ..Measurement::default()
-                })
-                .expect("send")
-        });
+        sends += allocations(|| ports.send(seq));
         ours += allocations(|| {
-            let far = nbeam_shared::clock::monotonic_ns() + 1_000_000_000;
-            spin.wait(
-                inlet.listener(),
-                || inlet.has_samples(),
-                || inlet.drain(),
-                None,
-                far,
-            )
-            .expect("wait");
+            spin.wait_on(&ports.inlet, None, a_second_from_now())
+                .expect("wait");
             assert_eq!(
-                inlet.try_receive().expect("receive").map(|m| m.seq),
+                ports.inlet.try_receive().expect("receive").map(|m| m.seq),
                 Some(seq)
             );
         });
@@ -66,26 +88,31 @@ fn a_receiving_stage_allocates_nothing_per_period() {
     // a regression shows.
     eprintln!("iceoryx2 publish + notify: {sends} allocations per 1000 samples");
     assert!(sends <= 1000, "{sends} allocations per 1000 sends");
+}
 
-    // Blocking on the input's listener, as every loop stage does, allocates
-    // nothing either.
+/// Blocking on the input's listener, as every loop stage does, allocates
+/// nothing either.
+#[test]
+fn blocking_on_the_input_listener_allocates_nothing() {
+    let ports = Ports::connected("block");
+    let inlet = &ports.inlet;
     let event = WaitPolicy::event();
     let mut blocking = 0;
     // The first wait sets up iceoryx2's signal handler; the rest are counted.
     for seq in 0..101 {
-        outlet
-            .send(Measurement {
-                seq,
-                ..Measurement::default()
-            })
-            .expect("send");
-        while inlet.try_receive().expect("receive").is_some() {}
+        ports.send(seq);
+        ports.discard_waiting();
         let n = allocations(|| {
-            let far = nbeam_shared::clock::monotonic_ns() + 1_000_000_000;
             // The sample is taken, its event still pending: the wait returns
             // on the event and consumes it.
             let wake = event
-                .wait(inlet.listener(), || false, || inlet.drain(), None, far)
+                .wait(
+                    inlet.listener(),
+                    || false,
+                    || inlet.drain(),
+                    None,
+                    a_second_from_now(),
+                )
                 .expect("wait");
             assert_eq!(wake, ipc::Wake::Checked);
         });
@@ -98,26 +125,26 @@ fn a_receiving_stage_allocates_nothing_per_period() {
         !inlet.listener().try_wait(|_| {}).is_ok_and(|n| n > 0),
         "every wait consumed its event"
     );
+}
 
-    // iceoryx2's WaitSet (the logger's `event` wait over four listeners)
-    // allocates: its wait collects the triggered attachments into a fresh Vec.
+/// iceoryx2's WaitSet (the logger's `event` wait over four listeners)
+/// allocates: its wait collects the triggered attachments into a fresh Vec.
+/// Bounded, so that a regression shows.
+#[test]
+fn a_waitset_wait_allocates_a_bounded_amount() {
+    let ports = Ports::connected("waitset");
     let waitset = ipc::waitset().expect("waitset");
-    let _guard = ipc::attach(&waitset, inlet.listener()).expect("attach");
+    let _guard = ipc::attach(&waitset, ports.inlet.listener()).expect("attach");
     let mut waitset_allocs = 0;
     for seq in 0..100 {
-        outlet
-            .send(Measurement {
-                seq,
-                ..Measurement::default()
-            })
-            .expect("send");
+        ports.send(seq);
         waitset_allocs += allocations(|| {
             ipc::wait(&waitset, std::time::Duration::from_secs(1), || {
-                inlet.drain()
+                ports.inlet.drain()
             })
             .expect("wait");
         });
-        while inlet.try_receive().expect("receive").is_some() {}
+        ports.discard_waiting();
     }
     eprintln!("WaitSet blocking path: {waitset_allocs} allocations per 100 wake-ups");
     assert!(

@@ -7,6 +7,7 @@ pub mod node_dispatch;
 pub mod pipeline;
 pub mod scenarios;
 pub mod summary;
+pub mod table2;
 
 use nbeam_shared::{Coefficients, Scenario};
 

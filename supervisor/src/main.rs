@@ -5,14 +5,12 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use serde_json::json;
 
 use nbeam_shared::config::ClockMode;
-use nbeam_shared::Role;
 use nbeam_shared::{ConfigError, Scenario};
 use nbeam_supervisor::node_dispatch;
-use nbeam_supervisor::scenarios::{self, TABLE2};
-use nbeam_supervisor::{inproc, pipeline, summary};
+use nbeam_supervisor::scenarios;
+use nbeam_supervisor::{inproc, pipeline, summary, table2};
 
 /// Prescribed-time vibration control of a nanobeam: run the multi-process
 /// pipeline, simulate in-process, compare with the paper.
@@ -73,12 +71,7 @@ enum Command {
     },
     /// Run one pipeline process (the supervisor starts these itself).
     #[command(hide = true)]
-    Node {
-        #[arg(value_enum)]
-        role: Role,
-        #[command(flatten)]
-        args: nbeam_shared::node::NodeArgs,
-    },
+    Node(node_dispatch::NodeCommand),
     /// Run one scenario in-process (default: the embedded 7.3 adaptive scenario).
     Simulate {
         /// Scenario TOML file.
@@ -207,126 +200,12 @@ fn export(run_dir: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::R
     Ok(())
 }
 
-/// Settling bands shown beside the configured one.
-const BANDS: [f64; 4] = [1e-2, 1e-3, 1e-4, 2e-5];
-
-/// `‖e_y‖∞` of a noisy scenario over many noise seeds: one seed is one draw
-/// of a random variable, so the paper's number is compared with the mean.
-struct Ensemble {
-    seeds: u64,
-    ey_inf_mean: f64,
-    ey_inf_std: f64,
-    ey_inf_min: f64,
-    ey_inf_max: f64,
-}
-
-fn ensemble(scenario: &Scenario, seeds: u64) -> anyhow::Result<Option<Ensemble>> {
-    let noise = &scenario.plant.noise;
-    if noise.measurement_std == 0.0 && noise.process_std == [0.0; 2] {
-        return Ok(None);
-    }
-    let mut values = Vec::with_capacity(seeds as usize);
-    for seed in 1..=seeds {
-        let mut s = scenario.clone();
-        s.plant.noise.seed = seed;
-        values.push(inproc::run(&s)?.metrics.ey_inf);
-    }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    Ok(Some(Ensemble {
-        seeds,
-        ey_inf_mean: mean,
-        ey_inf_std: var.sqrt(),
-        ey_inf_min: values.iter().copied().fold(f64::INFINITY, f64::min),
-        ey_inf_max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-    }))
-}
-
 fn table2(json_out: bool, seeds: u64) -> anyhow::Result<()> {
-    let mut runs = Vec::new();
-    for (embedded, paper) in scenarios::PAPER.iter().zip(TABLE2) {
-        let scenario = embedded.load()?;
-        let outcome = inproc::run(&scenario)
-            .with_context(|| format!("running scenario {}", scenario.name))?;
-        let mut by_band = Vec::new();
-        for band in BANDS {
-            let mut s = scenario.clone();
-            s.metrics.settling_band = band;
-            let o = inproc::run(&s)?;
-            by_band.push((band, o.metrics.settling_time));
-        }
-        let ens = ensemble(&scenario, seeds)?;
-        runs.push((paper, scenario, outcome, by_band, ens));
-    }
+    let rows = table2::compute(seeds)?;
     if json_out {
-        let rows: Vec<_> = runs
-            .iter()
-            .map(|(paper, scenario, outcome, by_band, ens)| {
-                let mut row = summary::run_json(scenario, "inproc", outcome);
-                if let Some(e) = ens {
-                    row["ensemble"] = json!({
-                        "seeds": e.seeds,
-                        "ey_inf_mean": e.ey_inf_mean,
-                        "ey_inf_std": e.ey_inf_std,
-                        "ey_inf_min": e.ey_inf_min,
-                        "ey_inf_max": e.ey_inf_max,
-                    });
-                }
-                row["paper"] = summary::paper_comparison(paper, outcome);
-                row["settling_time_by_band"] = by_band
-                    .iter()
-                    .map(|(b, t)| json!({"band": b, "settling_time": t}))
-                    .collect();
-                row
-            })
-            .collect();
-        println!("{}", json!({ "rows": rows }));
+        println!("{}", table2::json(&rows));
     } else {
-        let rows: Vec<_> = runs
-            .iter()
-            .map(|(paper, scenario, outcome, ..)| (*paper, scenario, outcome))
-            .collect();
-        print!("{}", summary::table2_text(&rows));
-        println!();
-        println!(
-            "t_s by settling band; t_s = {}",
-            nbeam_logger::metrics::settling_definition(f64::NAN).replace("NaN", "band")
-        );
-        print!("{:<16}", "band");
-        for band in BANDS {
-            print!("{band:>10}");
-        }
-        println!("{:>10}", "paper");
-        for (paper, scenario, _, by_band, _) in &runs {
-            print!("{:<16}", scenario.name);
-            for (_, t) in by_band {
-                print!("{:>10}", t.map_or("–".to_string(), |t| format!("{t:.3}")));
-            }
-            println!(
-                "{:>10}",
-                paper
-                    .settling_time
-                    .map_or("–".to_string(), |t| format!("{t}"))
-            );
-        }
-        for (paper, scenario, outcome, _, ens) in &runs {
-            if let Some(e) = ens {
-                println!();
-                println!(
-                    "{}: noisy, so ‖e_y‖∞ = {:.4} for seed {} is one draw; over seeds 1..={}: mean {:.4} ± {:.4} (min {:.4}, max {:.4}); paper {}",
-                    scenario.name,
-                    outcome.metrics.ey_inf,
-                    scenario.plant.noise.seed,
-                    e.seeds,
-                    e.ey_inf_mean,
-                    e.ey_inf_std,
-                    e.ey_inf_min,
-                    e.ey_inf_max,
-                    paper.ey_inf
-                );
-            }
-        }
+        print!("{}", table2::text(&rows));
     }
     Ok(())
 }
@@ -395,7 +274,7 @@ fn main() -> ExitCode {
         no_report: false,
     });
     let result = match command {
-        Command::Node { role, args } => return node_dispatch::run_role(role, &args),
+        Command::Node(node) => return node.run(),
         Command::Run {
             config,
             mode,

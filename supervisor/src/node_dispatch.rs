@@ -12,13 +12,22 @@ use nbeam_shared::exit::Exit;
 use nbeam_shared::node::{exit_with, NodeArgs};
 use nbeam_shared::Role;
 
-#[derive(Parser)]
+/// `node <role> --scenario .. --prefix .. --run-dir ..`: the hidden
+/// subcommand by which a launcher starts one pipeline process.
+#[derive(Debug, Clone, Parser)]
 #[command(name = "node")]
-struct NodeCommand {
+pub struct NodeCommand {
     #[arg(value_enum)]
-    role: Role,
+    pub role: Role,
     #[command(flatten)]
-    args: NodeArgs,
+    pub args: NodeArgs,
+}
+
+impl NodeCommand {
+    /// Run the role and return its exit status.
+    pub fn run(&self) -> ExitCode {
+        run_role(self.role, &self.args)
+    }
 }
 
 /// Run `role` as a pipeline process and return its exit status.
@@ -48,5 +57,5 @@ pub fn dispatch_from_env() -> Option<ExitCode> {
             return Some(Exit::Config.into());
         }
     };
-    Some(run_role(cmd.role, &cmd.args))
+    Some(cmd.run())
 }

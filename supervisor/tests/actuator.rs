@@ -4,10 +4,14 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Command, Output, Stdio};
+use std::sync::MutexGuard;
 use std::time::{Duration, Instant};
 
-use common::{alive, children_matching, exclusive, json_of, Scratch};
+use common::{
+    assert_no_process_left, children_matching, exclusive, json_of, role_logs, supervisor_command,
+    wait_for, Scratch,
+};
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -16,38 +20,41 @@ fn workspace() -> PathBuf {
         .to_path_buf()
 }
 
-/// The interpreter with the iceoryx2 package (the checkout's `.venv`, made
-/// on first use); `None` only when the machine has no Python.
-fn python() -> Option<String> {
-    nbeam_testkit::python::interpreter(&workspace())
+/// What each test needs: the interpreter with the iceoryx2 package (the
+/// checkout's `.venv`, made on first use), the machine to itself, and a
+/// scratch directory; `None` only when the machine has no Python.
+fn setup(tag: &str) -> Option<(String, MutexGuard<'static, ()>, Scratch)> {
+    let Some(python) = nbeam_testkit::python::interpreter(&workspace()) else {
+        eprintln!("skipped: no Python interpreter on this machine");
+        return None;
+    };
+    Some((python, exclusive(), Scratch::new(tag)))
 }
 
-/// The supervisor in this test binary's iceoryx2 domain (the actuator
-/// loads it too, from the same variable).
-fn supervisor_command() -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
-    nbeam_testkit::Domain::shared().isolate(&mut cmd);
+/// `supervisor <sub> <config> --out <out>` with the actuator's interpreter,
+/// in this test binary's iceoryx2 domain (the actuator loads it too, from
+/// the same variable).
+fn actuator_command(python: &str, sub: &str, config: &Path, out: &str) -> Command {
+    let mut cmd = supervisor_command();
+    cmd.arg(sub)
+        .arg(config)
+        .args(["--out", out])
+        .env("NBEAM_PYTHON", python)
+        .current_dir(workspace());
     cmd
 }
 
-fn run(python: &str, config: &Path, args: &[&str]) -> std::process::Output {
-    supervisor_command()
-        .arg("run")
-        .arg(config)
+/// `supervisor run <config> <args> --no-report`, to its end.
+fn run(python: &str, config: &Path, out: &str, args: &[&str]) -> Output {
+    actuator_command(python, "run", config, out)
         .args(args)
-        .env("NBEAM_PYTHON", python)
-        .current_dir(workspace())
+        .arg("--no-report")
         .output()
         .expect("supervisor runs")
 }
 
-fn check(python: &str, config: &Path, out: &str) -> std::process::Output {
-    supervisor_command()
-        .arg("check")
-        .arg(config)
-        .args(["--out", out])
-        .env("NBEAM_PYTHON", python)
-        .current_dir(workspace())
+fn check(python: &str, config: &Path, out: &str) -> Output {
+    actuator_command(python, "check", config, out)
         .output()
         .expect("supervisor runs")
 }
@@ -66,26 +73,12 @@ fn with_plant_args(extra: &str, dir: &Path) -> PathBuf {
 
 #[test]
 fn the_python_actuator_closes_the_loop_in_lockstep_and_in_real_time() {
-    let Some(py) = python() else {
-        eprintln!("skipped: no Python interpreter on this machine");
+    let Some((py, _machine, scratch)) = setup("actuator") else {
         return;
     };
-    let _machine = exclusive();
-    let scratch = Scratch::new("actuator");
     let config = workspace().join("configs/python-actuator.toml");
     for mode in ["lockstep", "realtime"] {
-        let out = run(
-            &py,
-            &config,
-            &[
-                "--mode",
-                mode,
-                "--json",
-                "--no-report",
-                "--out",
-                scratch.path(),
-            ],
-        );
+        let out = run(&py, &config, scratch.path(), &["--mode", mode, "--json"]);
         let s = json_of(&out);
         assert_eq!(out.status.code(), Some(0), "{mode}: {s:#}");
         assert_eq!(s["pipeline"]["samples_lost"], 0, "{mode}");
@@ -105,31 +98,18 @@ fn the_python_actuator_closes_the_loop_in_lockstep_and_in_real_time() {
         // measurement's u_applied), so its norms exist without a truth topic.
         let u_inf = s["metrics"]["u_inf"].as_f64().expect("u_inf is a number");
         assert!(u_inf > 0.0 && u_inf.is_finite(), "{mode}: u_inf {u_inf}");
-        let pids: Vec<u32> = s["processes"]
-            .as_object()
-            .expect("processes")
-            .values()
-            .filter_map(|p| p["pid"].as_u64().map(|p| p as u32))
-            .collect();
-        assert!(alive(&pids).is_empty());
+        assert_no_process_left(&s, mode);
     }
 }
 
 #[test]
 fn a_mismatched_sample_type_is_named_before_the_loop_starts() {
-    let Some(py) = python() else {
-        eprintln!("skipped: no Python interpreter on this machine");
+    let Some((py, _machine, scratch)) = setup("actuator-wrong") else {
         return;
     };
-    let _machine = exclusive();
-    let scratch = Scratch::new("actuator-wrong");
     let config = with_plant_args("--wrong-layout", &scratch.0);
     let started = Instant::now();
-    let out = run(
-        &py,
-        &config,
-        &["--mode", "lockstep", "--no-report", "--out", scratch.path()],
-    );
+    let out = run(&py, &config, scratch.path(), &["--mode", "lockstep"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_ne!(out.status.code(), Some(0), "{err}");
     assert!(err.contains("/measurement"), "{err}");
@@ -173,76 +153,43 @@ fn a_mismatched_sample_type_is_named_before_the_loop_starts() {
 
 #[test]
 fn when_commands_stop_the_actuator_applies_the_safe_command() {
-    let Some(py) = python() else {
-        eprintln!("skipped: no Python interpreter on this machine");
+    let Some((py, _machine, scratch)) = setup("actuator-stall") else {
         return;
     };
-    let _machine = exclusive();
-    let scratch = Scratch::new("actuator-stall");
     let config = workspace().join("configs/python-actuator.toml");
-    let child = supervisor_command()
-        .arg("run")
-        .arg(&config)
-        .args([
-            "--duration",
-            "3",
-            "--json",
-            "--no-report",
-            "--out",
-            scratch.path(),
-        ])
-        .env("NBEAM_PYTHON", &py)
-        .current_dir(workspace())
+    let child = actuator_command(&py, "run", &config, scratch.path())
+        .args(["--duration", "3", "--json", "--no-report"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn supervisor");
-    // Stall the controller one second into the run.
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let controller = loop {
-        if let Some(&pid) = children_matching(child.id(), "node controller").first() {
-            break pid;
-        }
-        assert!(Instant::now() < deadline, "no controller process appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let controller = wait_for(Duration::from_secs(10), Duration::from_millis(20), || {
+        let found = children_matching(child.id(), "node controller")
+            .first()
+            .copied();
+        found.ok_or("no controller process appeared".to_string())
+    });
     // Wait until the loop is running (the logger has joined 1000 periods),
     // however long the Python start took, then stall the controller.
-    let started = Instant::now();
     let rows = |dir: &Path| {
         std::fs::read_to_string(dir.join("trajectory.csv")).map_or(0, |t| t.lines().count())
     };
-    let run_dir = loop {
-        let dirs: Vec<PathBuf> = std::fs::read_dir(&scratch.0)
+    let run_dir = wait_for(Duration::from_secs(15), Duration::from_millis(10), || {
+        let dirs = std::fs::read_dir(&scratch.0)
             .into_iter()
             .flatten()
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.is_dir())
-            .collect();
-        if let Some(d) = dirs.into_iter().find(|d| rows(d) > 1000) {
-            break d;
-        }
-        assert!(
-            started.elapsed() < Duration::from_secs(15),
-            "the loop did not get going"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
+            .flatten();
+        dirs.map(|e| e.path())
+            .find(|d| d.is_dir() && rows(d) > 1000)
+            .ok_or("the loop did not get going".to_string())
+    });
     // SAFETY: signalling a process this test's supervisor started.
     unsafe { libc::kill(controller as libc::pid_t, libc::SIGSTOP) };
     let out = child.wait_with_output().expect("supervisor ends");
     let s = json_of(&out);
     let p = &s["pipeline"];
     let why = || {
-        let logs: String = ["plant", "estimator", "controller", "logger"]
-            .iter()
-            .map(|r| {
-                let log =
-                    std::fs::read_to_string(run_dir.join(format!("{r}.log"))).unwrap_or_default();
-                format!("\n--- {r}.log\n{log}")
-            })
-            .collect();
+        let logs = role_logs(&run_dir, &["plant", "estimator", "controller", "logger"]);
         format!(
             "summary {s:#}\nstderr {}{logs}",
             String::from_utf8_lossy(&out.stderr)
@@ -267,24 +214,15 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
 
 #[test]
 fn a_nan_measurement_is_rejected_and_answered_with_the_safe_command() {
-    let Some(py) = python() else {
-        eprintln!("skipped: no Python interpreter on this machine");
+    let Some((py, _machine, scratch)) = setup("actuator-nan") else {
         return;
     };
-    let _machine = exclusive();
-    let scratch = Scratch::new("actuator-nan");
     let config = with_plant_args("--nan-at 500", &scratch.0);
     let out = run(
         &py,
         &config,
-        &[
-            "--mode",
-            "lockstep",
-            "--json",
-            "--no-report",
-            "--out",
-            scratch.path(),
-        ],
+        scratch.path(),
+        &["--mode", "lockstep", "--json"],
     );
     let s = json_of(&out);
     // One bad sample neither stops nor poisons the loop.

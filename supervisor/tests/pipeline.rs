@@ -3,7 +3,10 @@
 
 mod common;
 
-use common::{alive, exclusive, ipc_entries, json_of, supervisor, Scratch};
+use common::{
+    assert_files_in, assert_no_process_left, config_with, exclusive, ipc_entries, run_json,
+    simulated, spawn_run, spawn_run_in, wait_json, Scratch, TOPIC_LOGS,
+};
 use serde_json::Value;
 
 const PAPER: [&str; 4] = [
@@ -13,32 +16,15 @@ const PAPER: [&str; 4] = [
     "../configs/paper-7.4-smc.toml",
 ];
 
-fn pids(summary: &Value) -> Vec<u32> {
-    summary["processes"]
-        .as_object()
-        .expect("processes")
-        .values()
-        .filter_map(|p| p["pid"].as_u64().map(|p| p as u32))
-        .collect()
-}
-
 #[test]
 fn lockstep_pipeline_equals_the_in_process_run_bit_for_bit() {
     let _machine = exclusive();
     let scratch = Scratch::new("lockstep");
     for config in PAPER {
-        let inproc = json_of(&supervisor(&["simulate", config, "--json"]));
-        let out = supervisor(&[
-            "run",
-            config,
-            "--mode",
-            "lockstep",
-            "--json",
-            "--out",
-            scratch.path(),
-        ]);
-        let piped = json_of(&out);
-        assert_eq!(out.status.code(), Some(0), "{config}: {piped:#}");
+        let inproc = simulated(config);
+        let f = run_json(scratch.path(), &[config, "--mode", "lockstep"]);
+        let piped = &f.summary;
+        assert_eq!(f.code, Some(0), "{config}: {piped:#}");
         assert_eq!(piped["mode"], "lockstep");
         assert_eq!(
             piped["trajectory_digest"], inproc["trajectory_digest"],
@@ -60,9 +46,9 @@ fn realtime_run_loses_nothing_and_cleans_up_after_itself() {
     let _machine = exclusive();
     let scratch = Scratch::new("realtime");
     let before = ipc_entries();
-    let out = supervisor(&["run", "--duration", "2", "--json", "--out", scratch.path()]);
-    let s = json_of(&out);
-    assert_eq!(out.status.code(), Some(0), "{s:#}");
+    let f = run_json(scratch.path(), &["--duration", "2"]);
+    let s = &f.summary;
+    assert_eq!(f.code, Some(0), "{s:#}");
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["processes"]["logger"]["wait"], "poll");
     assert_eq!(s["steps"], 2000);
@@ -89,25 +75,13 @@ fn realtime_run_loses_nothing_and_cleans_up_after_itself() {
     }
     // The run directory holds its record.
     let dir = std::path::Path::new(s["run_dir"].as_str().expect("run_dir"));
-    for f in [
-        "scenario.toml",
-        "summary.json",
-        "trajectory.csv",
-        "measurement.csv",
-        "truth.csv",
-        "estimate.csv",
-        "command.csv",
-    ] {
-        assert!(dir.join(f).is_file(), "{f} missing from {}", dir.display());
-    }
+    let record = ["scenario.toml", "summary.json", "trajectory.csv"];
+    assert_files_in(dir, &record);
+    assert_files_in(dir, &TOPIC_LOGS);
     let rows = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory");
     assert_eq!(rows.lines().count(), 2001);
     // No process and no shared-memory resource outlives the run.
-    assert!(
-        alive(&pids(&s)).is_empty(),
-        "orphans: {:?}",
-        alive(&pids(&s))
-    );
+    assert_no_process_left(s, "realtime");
     let after = ipc_entries();
     let left: Vec<_> = after.difference(&before).collect();
     assert!(left.is_empty(), "left behind: {left:?}");
@@ -120,33 +94,13 @@ fn two_pipelines_at_once_do_not_see_each_other() {
     let configs = [PAPER[0], PAPER[3]];
     let expected: Vec<Value> = configs
         .iter()
-        .map(|c| json_of(&supervisor(&["simulate", c, "--json"]))["trajectory_digest"].clone())
+        .map(|c| simulated(c)["trajectory_digest"].clone())
         .collect();
-    let exe = env!("CARGO_BIN_EXE_supervisor");
     let children: Vec<_> = configs
         .iter()
-        .map(|c| {
-            std::process::Command::new(exe)
-                .args([
-                    "run",
-                    c,
-                    "--mode",
-                    "lockstep",
-                    "--json",
-                    "--out",
-                    scratch.path(),
-                ])
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .expect("spawn supervisor")
-        })
+        .map(|c| spawn_run(scratch.path(), &[c, "--mode", "lockstep"]))
         .collect();
-    let summaries: Vec<Value> = children
-        .into_iter()
-        .map(|c| json_of(&c.wait_with_output().expect("wait")))
-        .collect();
+    let summaries: Vec<Value> = children.into_iter().map(|c| wait_json(c).summary).collect();
     assert_ne!(summaries[0]["prefix"], summaries[1]["prefix"]);
     for (s, digest) in summaries.iter().zip(&expected) {
         assert_eq!(&s["trajectory_digest"], digest, "{}", s["scenario"]);
@@ -167,33 +121,12 @@ fn two_suites_in_their_own_domains_run_at_once_and_each_cleans_up() {
         nbeam_testkit::Domain::new("b"),
     ];
     let before: Vec<_> = domains.iter().map(|d| d.run_entries()).collect();
-    let expected =
-        json_of(&supervisor(&["simulate", PAPER[0], "--json"]))["trajectory_digest"].clone();
+    let expected = simulated(PAPER[0])["trajectory_digest"].clone();
     let children: Vec<_> = domains
         .iter()
-        .map(|d| {
-            let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_supervisor"));
-            d.isolate(&mut cmd)
-                .args([
-                    "run",
-                    PAPER[0],
-                    "--mode",
-                    "lockstep",
-                    "--json",
-                    "--out",
-                    scratch.path(),
-                ])
-                .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .expect("spawn supervisor")
-        })
+        .map(|d| spawn_run_in(d, scratch.path(), &[PAPER[0], "--mode", "lockstep"]))
         .collect();
-    let summaries: Vec<Value> = children
-        .into_iter()
-        .map(|c| json_of(&c.wait_with_output().expect("wait")))
-        .collect();
+    let summaries: Vec<Value> = children.into_iter().map(|c| wait_json(c).summary).collect();
     for (s, (d, before)) in summaries.iter().zip(domains.iter().zip(&before)) {
         assert_eq!(s["trajectory_digest"], expected, "{}", d.prefix);
         assert_eq!(s["pipeline"]["samples_lost"], 0);
@@ -216,26 +149,17 @@ fn two_suites_in_their_own_domains_run_at_once_and_each_cleans_up() {
 fn either_way_the_logger_waits_it_records_every_period() {
     let _machine = exclusive();
     let scratch = Scratch::new("logger-wait");
-    let base = std::fs::read_to_string(PAPER[0]).expect("paper config");
-    let inproc = json_of(&supervisor(&["simulate", PAPER[0], "--json"]));
+    let inproc = simulated(PAPER[0]);
     for (wait, mode, duration) in [("poll", "lockstep", "10"), ("event", "realtime", "1")] {
-        let config = std::path::Path::new(scratch.path()).join(format!("logger-{wait}.toml"));
-        let text = format!("{base}\n[processes.logger]\nwait = \"{wait}\"\n");
-        std::fs::write(&config, text).expect("write config");
-        let config = config.display().to_string();
-        let out = supervisor(&[
-            "run",
-            &config,
-            "--mode",
-            mode,
-            "--duration",
-            duration,
-            "--json",
-            "--out",
+        let logger = format!("[processes.logger]\nwait = \"{wait}\"\n");
+        let name = format!("logger-{wait}.toml");
+        let config = config_with(&scratch.0, &name, PAPER[0], &logger);
+        let f = run_json(
             scratch.path(),
-        ]);
-        let s = json_of(&out);
-        assert_eq!(out.status.code(), Some(0), "{wait}: {s:#}");
+            &[&config, "--mode", mode, "--duration", duration],
+        );
+        let s = &f.summary;
+        assert_eq!(f.code, Some(0), "{wait}: {s:#}");
         assert_eq!(s["processes"]["logger"]["wait"], wait);
         let p = &s["pipeline"];
         assert_eq!(p["samples_lost"], 0, "{wait}: {p:#}");

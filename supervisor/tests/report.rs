@@ -7,10 +7,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use common::{exclusive, json_of, supervisor, Scratch};
+use common::{
+    assert_files_in, children_matching, exclusive, run_json, spawn_run, supervisor, supervisor_ok,
+    wait_for, wait_json, Scratch, TOPIC_LOGS,
+};
 use serde_json::Value;
 
 const TOPICS: [&str; 4] = ["measurement", "truth", "estimate", "command"];
+
+const ADAPTIVE: &str = "../configs/paper-7.3-adaptive.toml";
 
 /// A topic's CSV as rows keyed by `seq`, each row by column name.
 fn csv_rows(path: &Path) -> BTreeMap<u64, BTreeMap<String, String>> {
@@ -134,22 +139,13 @@ fn run_dir_of(summary: &Value) -> PathBuf {
 fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-mcap");
-    let out = supervisor(&[
-        "run",
-        "../configs/paper-7.3-adaptive.toml",
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--json",
-        "--out",
-        scratch.path(),
-    ]);
-    let s = json_of(&out);
-    assert_eq!(out.status.code(), Some(0), "{s:#}");
+    let args = [ADAPTIVE, "--mode", "lockstep", "--duration", "1"];
+    let f = run_json(scratch.path(), &args);
+    let s = &f.summary;
+    assert_eq!(f.code, Some(0), "{s:#}");
     let steps = s["steps"].as_u64().expect("steps");
     assert_eq!(steps, 1000);
-    let dir = run_dir_of(&s);
+    let dir = run_dir_of(s);
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
 
     // The summary section, as an indexed reader sees it.
@@ -195,25 +191,10 @@ fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
 
     // The export gives back the logger's CSV files byte for byte.
     let export_dir = scratch.0.join("export");
-    let out = supervisor(&[
-        "export",
-        dir.to_str().expect("utf-8"),
-        "--csv",
-        "--out",
-        export_dir.to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    for file in [
-        "measurement.csv",
-        "truth.csv",
-        "estimate.csv",
-        "command.csv",
-        "trajectory.csv",
-    ] {
+    let dir_arg = dir.to_str().expect("utf-8");
+    let export_arg = export_dir.to_str().expect("utf-8");
+    supervisor_ok(&["export", dir_arg, "--csv", "--out", export_arg]);
+    for file in TOPIC_LOGS.iter().chain(&["trajectory.csv"]) {
         let original = std::fs::read(dir.join(file)).expect("original");
         let exported = std::fs::read(export_dir.join(file)).expect("exported");
         assert!(original == exported, "{file} differs from the logger's");
@@ -239,59 +220,20 @@ fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
     assert!(page.contains("Metrics") && page.contains("Processes"));
 }
 
-/// The pid of the logger of a run under `out`, from /proc.
-fn logger_pid(out: &Path) -> Option<i32> {
-    let out = out.to_str()?;
-    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmdline
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        let is_logger = args.windows(2).any(|w| w[0] == "node" && w[1] == "logger");
-        if is_logger && args.iter().any(|a| a.starts_with(out)) {
-            return Some(pid);
-        }
-    }
-    None
-}
-
 #[test]
 fn a_killed_logger_leaves_every_flushed_chunk_readable() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-kill");
-    let child = common::supervisor_command()
-        .args([
-            "run",
-            "../configs/paper-7.3-adaptive.toml",
-            "--mode",
-            "realtime",
-            "--duration",
-            "4",
-            "--json",
-            "--out",
-            scratch.path(),
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn supervisor");
+    let args = [ADAPTIVE, "--mode", "realtime", "--duration", "4"];
+    let child = spawn_run(scratch.path(), &args);
 
     // Wait for the logger, then for a few chunks to reach the file.
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let pid = loop {
-        if let Some(pid) = logger_pid(&scratch.0) {
-            break pid;
-        }
-        assert!(Instant::now() < deadline, "no logger process appeared");
-        std::thread::sleep(Duration::from_millis(10));
-    };
+    let pid = wait_for(Duration::from_secs(20), Duration::from_millis(10), || {
+        let logger = children_matching(child.id(), "node logger ")
+            .first()
+            .copied();
+        logger.ok_or("no logger process appeared".to_string())
+    });
     let mcap_path = || -> Option<PathBuf> {
         let dir = std::fs::read_dir(&scratch.0).ok()?.flatten().next()?.path();
         Some(dir.join("run.mcap"))
@@ -307,14 +249,14 @@ fn a_killed_logger_leaves_every_flushed_chunk_readable() {
         std::thread::sleep(Duration::from_millis(20));
     }
     // SAFETY: kill(2) on a pid this test found; it has no memory effects here.
-    let killed = unsafe { libc::kill(pid, libc::SIGKILL) };
+    let killed = unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
     assert_eq!(killed, 0, "SIGKILL the logger {pid}");
 
-    let out = child.wait_with_output().expect("supervisor ends");
-    let s = json_of(&out);
-    assert_eq!(out.status.code(), Some(3), "a process failed: {s:#}");
+    let f = wait_json(child);
+    let s = &f.summary;
+    assert_eq!(f.code, Some(3), "a process failed: {s:#}");
     assert_eq!(s["ending"]["process"], "logger", "{:#}", s["ending"]);
-    let dir = run_dir_of(&s);
+    let dir = run_dir_of(s);
     let bytes = std::fs::read(dir.join("run.mcap")).expect("run.mcap");
 
     // No summary, no footer: an indexed reader has nothing to go on...
@@ -365,17 +307,9 @@ fn a_killed_logger_leaves_every_flushed_chunk_readable() {
     assert!(spread <= 200, "topics far apart: {counts:?}");
 
     // The export recovers the same messages and says the file is unfinished.
-    let out = supervisor(&["export", dir.to_str().expect("utf-8"), "--csv"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(
-        String::from_utf8_lossy(&out.stderr).contains("no summary or footer"),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = supervisor_ok(&["export", dir.to_str().expect("utf-8"), "--csv"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no summary or footer"), "{err}");
     let exported = csv_rows(&dir.join("export").join("measurement.csv"));
     assert_eq!(exported.len(), counts["measurement"]);
 
@@ -405,27 +339,16 @@ fn report_and_export_name_what_is_missing() {
 fn simulate_report_writes_a_report_directory() {
     let scratch = Scratch::new("report-simulate");
     let dir = scratch.0.join("sim");
-    let out = supervisor(&[
-        "simulate",
-        "../configs/paper-7.1-tsmc.toml",
-        "--report",
-        dir.to_str().expect("utf-8"),
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    for f in [
+    let tsmc = "../configs/paper-7.1-tsmc.toml";
+    supervisor_ok(&["simulate", tsmc, "--report", dir.to_str().expect("utf-8")]);
+    let record = [
         "trajectory.csv",
         "scenario.toml",
         "summary.json",
         "index.html",
-        "figures/states.png",
-        "figures/sliding.png",
-    ] {
-        assert!(dir.join(f).is_file(), "{f} missing");
-    }
+    ];
+    assert_files_in(&dir, &record);
+    assert_files_in(&dir, &["figures/states.png", "figures/sliding.png"]);
     // A measured-states run has no EKF figure, an in-process run no timing.
     assert!(!dir.join("figures/estimates.png").exists());
     assert!(!dir.join("figures/timing.png").exists());

@@ -12,8 +12,6 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 use nbeam_shared::exit::Exit;
-use nbeam_shared::Role;
-use nbeam_supervisor::node_dispatch::run_role;
 use nbeam_tuner::output::{self, HistoryWriter, OutputError, RunInfo};
 use nbeam_tuner::tune::{Event, Options, Report, TrialMode, TrialRow};
 use nbeam_tuner::{LoadError, Plan, TuningFile};
@@ -61,12 +59,7 @@ struct Cli {
 enum Hidden {
     /// Run one pipeline process (pipeline trials start these).
     #[command(hide = true)]
-    Node {
-        #[arg(value_enum)]
-        role: Role,
-        #[command(flatten)]
-        args: nbeam_shared::node::NodeArgs,
-    },
+    Node(nbeam_supervisor::node_dispatch::NodeCommand),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -284,20 +277,16 @@ fn print_summary(cli: &Cli, summary: &serde_json::Value, report: &Report) {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Some(Hidden::Node { role, args }) = &cli.hidden {
+    if let Some(Hidden::Node(node)) = &cli.hidden {
         // Pipeline trials start the roles as `<this executable> node <role>`,
         // so the roles are the same code as the tuner's own trials.
-        return run_role(*role, args);
+        return node.run();
     }
     match run(cli) {
         Ok(exit) => exit.into(),
         Err(err) => {
             eprintln!("tuner: {err:#}");
-            if err.downcast_ref::<LoadError>().is_some() {
-                Exit::Config.into()
-            } else {
-                Exit::Failure.into()
-            }
+            Exit::for_failure::<LoadError>(&err).into()
         }
     }
 }

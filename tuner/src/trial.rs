@@ -12,7 +12,7 @@ use nbeam_shared::config::ClockMode;
 use nbeam_shared::exit::Exit;
 use nbeam_shared::Scenario;
 use nbeam_supervisor::inproc::{self, RunOutcome};
-use nbeam_supervisor::pipeline::launch::HandshakeError;
+use nbeam_supervisor::pipeline::handshake::HandshakeError;
 use nbeam_supervisor::pipeline::{self, PipelineOutcome, RunOptions};
 
 use crate::cost::{RunRecord, Trial};

@@ -33,11 +33,15 @@ impl Drop for Scratch {
     }
 }
 
+/// The tuner, its pipeline trials in this test binary's iceoryx2 domain.
+fn tuner_command() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_tuner"));
+    nbeam_testkit::Domain::shared().isolate(&mut cmd);
+    cmd
+}
+
 fn tuner(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tuner"))
-        .args(args)
-        .output()
-        .expect("tuner runs")
+    tuner_command().args(args).output().expect("tuner runs")
 }
 
 fn json_of(out: &Output) -> Value {
@@ -168,7 +172,7 @@ fn ctrl_c_stops_after_the_current_generation_and_keeps_the_best() {
             "{SCENARIO_71}\n[tuning]\nparticles = 4\ngenerations = 1000000\n[tuning.parameters]\n\"surface.delta\" = [1.0, 10.0]\n"
         ),
     );
-    let child = Command::new(env!("CARGO_BIN_EXE_tuner"))
+    let child = tuner_command()
         .args([
             cfg.to_str().expect("utf-8"),
             "--json",

@@ -189,13 +189,7 @@ where
     let outlet = Outlet::<O>::open(&node, prefix, output, Delivery::Overwrite)?;
     let mut due = None;
     loop {
-        wait.wait(
-            inlet.listener(),
-            || inlet.has_samples(),
-            || inlet.drain(),
-            due,
-            monotonic_ns() + 10_000_000_000,
-        )?;
+        wait.wait_on(&inlet, due, monotonic_ns() + 10_000_000_000)?;
         while let Some(s) = inlet.try_receive()? {
             outlet.send(map(&s))?;
             if s.is_end() {
@@ -336,13 +330,7 @@ fn await_reply(
             }
         }
         anyhow::ensure!(monotonic_ns() < deadline, "no reply to {k} within 5 s");
-        wait.wait(
-            inlet.listener(),
-            || inlet.has_samples(),
-            || inlet.drain(),
-            None,
-            deadline,
-        )?;
+        wait.wait_on(inlet, None, deadline)?;
     }
 }
 

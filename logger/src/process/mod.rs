@@ -101,7 +101,8 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
     // `poll` (the real-time default) opens no listeners, so the notifications
     // wake only the next stage; `event` wakes on every sample of every topic,
     // and each producer then pays for waking the logger on every publish.
-    let strategy = scenario.wait_strategy(ROLE);
+    let settings = scenario.settings(ROLE);
+    let strategy = settings.wait.strategy;
     let listeners = match strategy {
         WaitStrategy::Poll => Vec::new(),
         _ => TOPICS
@@ -114,7 +115,7 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
         .iter()
         .map(|l| ipc::attach(&waitset, l))
         .collect::<Result<Vec<_>, _>>()?;
-    let mut pacer = Pacer::new((scenario.poll_us(ROLE) * 1e3) as u64);
+    let mut pacer = Pacer::new(settings.poll_ns);
     let flush_every = (scenario.pipeline.flush_interval * 1e9) as u64;
     let wait = || match strategy {
         WaitStrategy::Poll => Ok(pacer.wait()),
@@ -132,8 +133,7 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
         flush_every,
     )?;
     let mut process = ProcessReport::new(ROLE);
-    process.apply_realtime(scenario);
-    process.wait = strategy.as_str().to_string();
+    process.apply_settings(&settings);
     let ended_by = recorder.run(&mut process, wait)?;
     recorder.finish(process, started, ended_by)
 }

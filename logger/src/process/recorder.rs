@@ -15,9 +15,9 @@ use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 
 use super::counts::SeqCheck;
 use super::join::Joiner;
-use super::topics::{Topic, CSV_HEADERS};
+use super::topics::Topic;
 use super::{FinalState, LoggerReport};
-use crate::csv::{CsvFile, RecordWriter};
+use crate::csv::{CsvFile, CsvRow, RecordWriter};
 use crate::mcap_log::{Channel, McapLog, RunInfo, TOPICS};
 use crate::MetricsAccumulator;
 
@@ -56,10 +56,9 @@ pub(super) struct Recorder {
     next_flush_ns: u64,
 }
 
-fn topic_csv(dir: &Path, index: usize) -> anyhow::Result<CsvFile> {
-    let path = dir.join(format!("{}.csv", TOPICS[index]));
-    CsvFile::create(&path, CSV_HEADERS[index])
-        .with_context(|| format!("creating {}", path.display()))
+fn topic_csv<T: Topic>(dir: &Path) -> anyhow::Result<CsvFile> {
+    let path = dir.join(format!("{}.csv", TOPICS[T::INDEX]));
+    CsvFile::create(&path, T::Msg::HEADER).with_context(|| format!("creating {}", path.display()))
 }
 
 impl Recorder {
@@ -73,10 +72,10 @@ impl Recorder {
         flush_every_ns: u64,
     ) -> anyhow::Result<Recorder> {
         let csv = [
-            topic_csv(dir, 0)?,
-            topic_csv(dir, 1)?,
-            topic_csv(dir, 2)?,
-            topic_csv(dir, 3)?,
+            topic_csv::<Measurement>(dir)?,
+            topic_csv::<PlantTruth>(dir)?,
+            topic_csv::<Estimate>(dir)?,
+            topic_csv::<Command>(dir)?,
         ];
         let trajectory_path = dir.join("trajectory.csv");
         let trajectory = RecordWriter::create(&trajectory_path)
@@ -157,7 +156,7 @@ impl Recorder {
             check.end(sample.seq());
             return Ok(false);
         }
-        sample.write_row(&mut self.csv[T::INDEX].out)?;
+        self.csv[T::INDEX].write(&sample.message())?;
         self.mcap.log(&sample)?;
         if check.accept(sample.seq()) {
             if let Some(slot) = self.joiner.slot(sample.seq()) {

@@ -256,13 +256,7 @@ fn await_command(
         if monotonic_ns() >= due {
             return Ok(Some(None));
         }
-        let wake = clock.settings.wait.wait(
-            commands.listener(),
-            || commands.has_samples(),
-            || commands.drain(),
-            None,
-            due,
-        )?;
+        let wake = clock.settings.wait.wait_on(commands, None, due)?;
         if wake == Wake::TerminationRequested {
             return Ok(None);
         }

@@ -69,11 +69,14 @@ impl Watchdog {
 mod tests {
     use super::*;
 
-    /// Each row: what arrived per period, and what is applied from where.
+    /// A row: its name, `max_consecutive_misses`, what arrived per period,
+    /// and what is applied from where.
+    type Case<'a> = (&'a str, u32, &'a [Option<f64>], &'a [(f64, Source)]);
+
     #[test]
     fn hold_then_safe_command_table() {
         let safe = -0.5;
-        let cases: &[(&str, u32, &[Option<f64>], &[(f64, Source)])] = &[
+        let cases: &[Case] = &[
             (
                 "every command in time",
                 3,

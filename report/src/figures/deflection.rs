@@ -6,7 +6,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::scales::{fmt_tick, time_span};
-use super::style::{self, DARK, GRAY, T_AXIS};
+use super::style::{self, Scale, DARK, GRAY, T_AXIS};
 use super::{render, titled, Area, DynResult, FigureInfo};
 use crate::data::Trajectory;
 use crate::ReportError;
@@ -61,13 +61,11 @@ fn heat_map(
         .x_label_area_size(50)
         .y_label_area_size(80)
         .build_cartesian_2d(t.clone(), 0.0..1.0)?;
-    let mut mesh = chart.configure_mesh();
-    mesh.disable_mesh()
-        .x_desc(T_AXIS)
-        .y_desc("position along the beam x (dimensionless)")
-        .x_label_formatter(&|v| fmt_tick(*v))
-        .y_label_formatter(&|v| fmt_tick(*v));
-    style::axes(&mut mesh).draw()?;
+    style::draw_axes(
+        chart.configure_mesh().disable_mesh(),
+        (T_AXIS, Scale::Linear),
+        ("position along the beam x (dimensionless)", Scale::Linear),
+    )?;
     chart.draw_series(cells(t, q, wmax))?;
     if let Some(ts) = settling_time {
         chart

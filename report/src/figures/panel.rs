@@ -3,12 +3,13 @@
 
 use std::ops::Range;
 
+use plotters::chart::SeriesAnno;
 use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use super::scales::{fmt_log_tick, fmt_tick, points};
-use super::style::{self, CAPTION_FONT, FONT, T_AXIS};
+use super::scales::points;
+use super::style::{self, Scale, CAPTION_FONT, FONT, T_AXIS};
 use super::{Area, DynResult};
 
 type Chart<'a, X, Y> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<X, Y>>;
@@ -103,16 +104,7 @@ impl<'a> Panel<'a> {
     }
 }
 
-/// The labels of an axis.
-fn tick_format(log: bool) -> fn(&f64) -> String {
-    if log {
-        |v| fmt_log_tick(*v)
-    } else {
-        |v| fmt_tick(*v)
-    }
-}
-
-fn draw_panel<X, Y>(area: &Area, p: &Panel, x: X, y: Y, log_x: bool, log_y: bool) -> DynResult
+fn draw_panel<X, Y>(area: &Area, p: &Panel, x: X, y: Y, scales: (Scale, Scale)) -> DynResult
 where
     X: AsRangedCoord<Value = f64>,
     Y: AsRangedCoord<Value = f64>,
@@ -125,14 +117,12 @@ where
         .x_label_area_size(44)
         .y_label_area_size(78)
         .build_cartesian_2d(x, y)?;
-    let (x_fmt, y_fmt) = (tick_format(log_x), tick_format(log_y));
-    let mut mesh = chart.configure_mesh();
-    mesh.x_desc(p.x_desc.as_str())
-        .y_desc(p.y_desc.as_str())
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt);
-    style::axes(&mut mesh).draw()?;
-    let curves_labelled = draw_curves(&mut chart, &p.curves, log_y)?;
+    style::draw_axes(
+        &mut chart.configure_mesh(),
+        (&p.x_desc, scales.0),
+        (&p.y_desc, scales.1),
+    )?;
+    let curves_labelled = draw_curves(&mut chart, &p.curves, scales.1)?;
     let marks_labelled = draw_marks(&mut chart, &p.hmarks, &p.vmarks)?;
     if curves_labelled || marks_labelled {
         style::legend(&mut chart, p.legend.clone())?;
@@ -141,7 +131,7 @@ where
 }
 
 /// Draw the curves; whether any has a label.
-fn draw_curves<X, Y>(chart: &mut Chart<'_, X, Y>, curves: &[Curve], log_y: bool) -> DynResult<bool>
+fn draw_curves<X, Y>(chart: &mut Chart<'_, X, Y>, curves: &[Curve], y: Scale) -> DynResult<bool>
 where
     X: Ranged<ValueType = f64>,
     Y: Ranged<ValueType = f64>,
@@ -158,17 +148,11 @@ where
             .into_iter()
             .map(|(px, py)| {
                 // Keep log axes finite: zeros sit on the floor.
-                (px, if log_y { py.max(floor) } else { py })
+                (px, if y == Scale::Log { py.max(floor) } else { py })
             })
             .collect();
-        let style = c.color.stroke_width(c.width);
-        let series = chart.draw_series(LineSeries::new(pts, style))?;
-        if !c.label.is_empty() {
-            labelled = true;
-            series
-                .label(c.label.as_str())
-                .legend(style::line_key(c.color));
-        }
+        let series = chart.draw_series(LineSeries::new(pts, c.color.stroke_width(c.width)))?;
+        labelled |= legend_entry(series, &c.label, style::line_key(c.color));
     }
     Ok(labelled)
 }
@@ -194,29 +178,45 @@ where
     let mut labelled = false;
     for ((a, b), m) in horizontal.chain(vertical) {
         let series = chart.draw_series(style::dashed(a, b, m.color))?;
-        if !m.label.is_empty() {
-            labelled = true;
-            series
-                .label(m.label.as_str())
-                .legend(style::dashed_key(m.color));
-        }
+        labelled |= legend_entry(series, &m.label, style::dashed_key(m.color));
     }
     Ok(labelled)
+}
+
+/// Give a series its entry in the legend where it has a label; whether it
+/// has one.
+fn legend_entry<'a>(
+    series: &mut SeriesAnno<'a, BitMapBackend<'_>>,
+    label: &str,
+    key: impl Fn((i32, i32)) -> PathElement<(i32, i32)> + 'a,
+) -> bool {
+    if label.is_empty() {
+        return false;
+    }
+    series.label(label).legend(key);
+    true
 }
 
 /// A panel on linear axes.
 pub fn linear(area: &Area, p: &Panel, x: Range<f64>, y: Range<f64>) -> DynResult {
     let y = y.start..y.end + p.headroom() * (y.end - y.start);
-    draw_panel::<RangedCoordf64, RangedCoordf64>(area, p, x.into(), y.into(), false, false)
+    let (x, y): (RangedCoordf64, RangedCoordf64) = (x.into(), y.into());
+    draw_panel(area, p, x, y, (Scale::Linear, Scale::Linear))
 }
 
 /// A panel with a logarithmic y axis.
 pub fn log_y(area: &Area, p: &Panel, x: Range<f64>, y: Range<f64>) -> DynResult {
     let y = y.start..y.end * (y.end / y.start).powf(p.headroom());
-    draw_panel(area, p, x, y.log_scale(), false, true)
+    draw_panel(area, p, x, y.log_scale(), (Scale::Linear, Scale::Log))
 }
 
 /// A panel with a logarithmic time axis, without headroom.
 pub fn log_x(area: &Area, p: &Panel, x: Range<f64>, y: Range<f64>) -> DynResult {
-    draw_panel(area, p, x.log_scale(), RangedCoordf64::from(y), true, false)
+    draw_panel(
+        area,
+        p,
+        x.log_scale(),
+        RangedCoordf64::from(y),
+        (Scale::Log, Scale::Linear),
+    )
 }

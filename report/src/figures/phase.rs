@@ -5,7 +5,7 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::scales::{fmt_tick, path_points, span};
-use super::style::{self, BLUE, GREEN, RED};
+use super::style::{self, Scale, BLUE, GREEN, RED};
 use super::{render, titled, FigureInfo};
 use crate::data::Trajectory;
 use crate::ReportError;
@@ -24,12 +24,11 @@ pub fn plot_phase(tr: &Trajectory, info: &FigureInfo, path: &Path) -> Result<(),
             .x_label_area_size(50)
             .y_label_area_size(80)
             .build_cartesian_2d(span(x1.iter()), span(x2.iter()))?;
-        let mut mesh = chart.configure_mesh();
-        mesh.x_desc("x1 (dimensionless)")
-            .y_desc("x2 (dimensionless)")
-            .x_label_formatter(&|v| fmt_tick(*v))
-            .y_label_formatter(&|v| fmt_tick(*v));
-        style::axes(&mut mesh).draw()?;
+        style::draw_axes(
+            &mut chart.configure_mesh(),
+            ("x1 (dimensionless)", Scale::Linear),
+            ("x2 (dimensionless)", Scale::Linear),
+        )?;
         chart
             .draw_series(LineSeries::new(
                 path_points(x1, x2, 20_000),

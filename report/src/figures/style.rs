@@ -2,10 +2,11 @@
 //! lines and the legend box.
 
 use plotters::chart::MeshStyle;
-use plotters::coord::ranged1d::Ranged;
+use plotters::coord::ranged1d::{Ranged, ValueFormatter};
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 
+use super::scales::{fmt_log_tick, fmt_tick};
 use super::DynResult;
 
 pub const FONT: &str = "sans-serif";
@@ -38,6 +39,41 @@ where
         .axis_desc_style((FONT, DESC_FONT))
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(205, 205, 205))
+}
+
+/// How an axis is scaled, and so how its ticks are labelled.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Scale {
+    Linear,
+    Log,
+}
+
+impl Scale {
+    fn tick_label(self) -> &'static dyn Fn(&f64) -> String {
+        match self {
+            Scale::Linear => &|v| fmt_tick(*v),
+            Scale::Log => &|v| fmt_log_tick(*v),
+        }
+    }
+}
+
+/// Draw the axes, each with its description and tick labels, in the fonts
+/// and with the grid of [`axes`].
+pub fn draw_axes<X, Y>(
+    mesh: &mut MeshStyle<'_, '_, X, Y, BitMapBackend<'_>>,
+    (x_desc, x_scale): (&str, Scale),
+    (y_desc, y_scale): (&str, Scale),
+) -> DynResult
+where
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    mesh.x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(x_scale.tick_label())
+        .y_label_formatter(y_scale.tick_label());
+    axes(mesh).draw()?;
+    Ok(())
 }
 
 /// The legend box of the labelled series.

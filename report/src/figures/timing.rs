@@ -6,8 +6,7 @@ use std::path::Path;
 use plotters::coord::combinators::LogCoord;
 use plotters::prelude::*;
 
-use super::scales::fmt_log_tick;
-use super::style::{self, BLUE, CAPTION_FONT, FONT, GREEN, ORANGE, PURPLE, RED};
+use super::style::{self, Scale, BLUE, CAPTION_FONT, FONT, GREEN, ORANGE, PURPLE, RED};
 use super::{render, titled, Area, DynResult, FigureInfo};
 use crate::data::Timing;
 use crate::ReportError;
@@ -88,12 +87,11 @@ fn histogram_panel(
         .x_label_area_size(50)
         .y_label_area_size(70)
         .build_cartesian_2d(x.log_scale(), (0.8..top).log_scale())?;
-    let mut mesh = chart.configure_mesh();
-    mesh.x_desc("µs, log scale")
-        .y_desc("periods, log scale")
-        .x_label_formatter(&|v| fmt_log_tick(*v))
-        .y_label_formatter(&|v| fmt_log_tick(*v));
-    style::axes(&mut mesh).draw()?;
+    style::draw_axes(
+        &mut chart.configure_mesh(),
+        ("µs, log scale", Scale::Log),
+        ("periods, log scale", Scale::Log),
+    )?;
     chart.draw_series(bins.iter().filter(|b| b.2 > 0).map(|&(lo, hi, c)| {
         Rectangle::new([(lo, 0.8), (hi, c as f64)], color.mix(0.8).filled())
     }))?;

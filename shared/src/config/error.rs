@@ -10,6 +10,17 @@ pub struct Problem {
     pub rule: String,
 }
 
+impl Problem {
+    /// One indented `- key: rule` line per problem, for an error message.
+    pub fn list(problems: &[Problem]) -> String {
+        problems
+            .iter()
+            .map(|p| format!("  - {p}"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+}
+
 impl fmt::Display for Problem {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}: {}", self.key, self.rule)
@@ -28,17 +39,9 @@ pub enum ConfigError {
     },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
-    #[error("{origin}: invalid scenario:\n{}", list(problems))]
+    #[error("{origin}: invalid scenario:\n{}", Problem::list(problems))]
     Invalid {
         origin: String,
         problems: Vec<Problem>,
     },
-}
-
-fn list(problems: &[Problem]) -> String {
-    problems
-        .iter()
-        .map(|p| format!("  - {p}"))
-        .collect::<Vec<_>>()
-        .join("\n")
 }

@@ -114,15 +114,3 @@ impl Scenario {
             .is_none_or(|p| p.command.is_none())
     }
 }
-
-impl Scenario {
-    /// The wait strategy of the role named `role` (see [`Scenario::settings`]).
-    pub fn wait_strategy(&self, role: Role) -> WaitStrategy {
-        self.settings(role).wait.strategy
-    }
-
-    /// A polling role's interval between looks at its inputs (µs).
-    pub fn poll_us(&self, role: Role) -> f64 {
-        self.settings(role).poll_ns as f64 / 1000.0
-    }
-}

@@ -18,6 +18,17 @@ fn adaptive_text() -> &'static str {
     PAPER_FILES[2].1
 }
 
+/// The paper's adaptive scenario with each `(from, to)` edit applied; an
+/// edit whose text is not there fails the test rather than testing nothing.
+fn adaptive_with(edits: &[(&str, &str)]) -> String {
+    edits
+        .iter()
+        .fold(adaptive_text().to_string(), |text, (from, to)| {
+            assert!(text.contains(from), "the scenario has no {from:?}");
+            text.replace(from, to)
+        })
+}
+
 fn problems_of(text: &str) -> Vec<Problem> {
     match Scenario::from_toml_str(text, "test.toml") {
         Err(ConfigError::Invalid { problems, .. }) => problems,
@@ -42,7 +53,7 @@ fn the_paper_scenarios_parse_and_validate() {
 
 #[test]
 fn unknown_keys_are_rejected_with_their_name() {
-    let text = adaptive_text().replace("[controller]\n", "[controller]\ngain_typo = 3\n");
+    let text = adaptive_with(&[("[controller]\n", "[controller]\ngain_typo = 3\n")]);
     match Scenario::from_toml_str(&text, "my.toml") {
         Err(ConfigError::Parse { origin, message }) => {
             assert_eq!(origin, "my.toml");
@@ -54,9 +65,7 @@ fn unknown_keys_are_rejected_with_their_name() {
 
 #[test]
 fn even_or_inverted_exponents_are_named() {
-    let text = adaptive_text()
-        .replace("p0 = 1\n", "p0 = 2\n")
-        .replace("q2 = 3\n", "q2 = 1\n");
+    let text = adaptive_with(&[("p0 = 1\n", "p0 = 2\n"), ("q2 = 3\n", "q2 = 1\n")]);
     let p = problems_of(&text);
     assert!(keys(&p).contains(&"controller.observer.p0"), "{p:?}");
     assert!(keys(&p).contains(&"controller.surface.p2"), "{p:?}");
@@ -64,9 +73,7 @@ fn even_or_inverted_exponents_are_named() {
 
 #[test]
 fn lemma_2_condition_p1_over_q1_above_one_half() {
-    let text = adaptive_text()
-        .replace("p1 = 3\n", "p1 = 1\n")
-        .replace("q1 = 5\n", "q1 = 3\n");
+    let text = adaptive_with(&[("p1 = 3\n", "p1 = 1\n"), ("q1 = 5\n", "q1 = 3\n")]);
     let p = problems_of(&text);
     assert_eq!(keys(&p), ["controller.surface.p1"]);
     assert!(p[0].rule.contains("1/2"), "{}", p[0].rule);
@@ -74,11 +81,12 @@ fn lemma_2_condition_p1_over_q1_above_one_half() {
 
 #[test]
 fn every_problem_is_reported_at_once() {
-    let text = adaptive_text()
-        .replace("ts = 1e-3", "ts = -1e-3")
-        .replace("u_min = -30.0", "u_min = 20.0")
-        .replace("k = 5.0", "k = 0.0")
-        .replace("r = 0.01", "r = nan");
+    let text = adaptive_with(&[
+        ("ts = 1e-3", "ts = -1e-3"),
+        ("u_min = -30.0", "u_min = 20.0"),
+        ("k = 5.0", "k = 0.0"),
+        ("r = 0.01", "r = nan"),
+    ]);
     let p = problems_of(&text);
     let k = keys(&p);
     for expected in [
@@ -97,11 +105,8 @@ fn every_problem_is_reported_at_once() {
 
 #[test]
 fn sections_must_match_the_chosen_kinds() {
-    let text = adaptive_text().replace("kind = \"tsmc_saturated\"", "kind = \"smc\"");
-    let k = problems_of(&text)
-        .into_iter()
-        .map(|p| p.key)
-        .collect::<Vec<_>>();
+    let text = adaptive_with(&[("kind = \"tsmc_saturated\"", "kind = \"smc\"")]);
+    let p = problems_of(&text);
     for expected in [
         "controller.observer",
         "controller.surface",
@@ -109,25 +114,24 @@ fn sections_must_match_the_chosen_kinds() {
         "controller.smc",
     ] {
         assert!(
-            k.iter().any(|x| x == expected),
-            "{expected} missing from {k:?}"
+            keys(&p).contains(&expected),
+            "{expected} missing from {p:?}"
         );
     }
-    let text = adaptive_text().replace("kind = \"ekf\"", "kind = \"measured\"");
+    let text = adaptive_with(&[("kind = \"ekf\"", "kind = \"measured\"")]);
     assert_eq!(keys(&problems_of(&text)), ["estimator.ekf"]);
 }
 
 #[test]
 fn coefficients_and_beam_parameters_are_exclusive() {
-    let text = adaptive_text().replace(
+    let text = adaptive_with(&[(
         "[plant]\n",
         "[model.beam]\nalpha = 0.1\nbeta = 0.1\nlambda = 0.5\n\n[plant]\n",
+    )]);
+    assert_eq!(
+        keys(&problems_of(&text)),
+        ["model.k1", "model.k2", "model.g"]
     );
-    let k = problems_of(&text)
-        .into_iter()
-        .map(|p| p.key)
-        .collect::<Vec<_>>();
-    assert_eq!(k, ["model.k1", "model.k2", "model.g"]);
 }
 
 #[test]

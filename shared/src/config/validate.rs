@@ -323,39 +323,37 @@ impl Validator {
     }
 
     pub fn positive(&mut self, key: &str, x: f64) -> bool {
-        if !self.finite(key, x) {
-            return false;
-        }
-        if x > 0.0 {
-            true
-        } else {
-            self.problem(key, &format!("must be greater than 0 (got {x})"));
-            false
-        }
+        self.finite_and(key, x, x > 0.0, || {
+            format!("must be greater than 0 (got {x})")
+        })
     }
 
     pub fn non_negative(&mut self, key: &str, x: f64) -> bool {
-        if !self.finite(key, x) {
-            return false;
-        }
-        if x >= 0.0 {
-            true
-        } else {
-            self.problem(key, &format!("must not be negative (got {x})"));
-            false
-        }
+        self.finite_and(key, x, x >= 0.0, || {
+            format!("must not be negative (got {x})")
+        })
     }
 
     pub fn nonzero(&mut self, key: &str, x: f64) -> bool {
+        self.finite_and(key, x, x != 0.0, || "must not be 0".to_string())
+    }
+
+    /// A finite `x` for which `holds`; otherwise one problem, the first rule
+    /// it breaks.
+    fn finite_and(
+        &mut self,
+        key: &str,
+        x: f64,
+        holds: bool,
+        rule: impl FnOnce() -> String,
+    ) -> bool {
         if !self.finite(key, x) {
             return false;
         }
-        if x != 0.0 {
-            true
-        } else {
-            self.problem(key, "must not be 0");
-            false
+        if !holds {
+            self.problem(key, &rule());
         }
+        holds
     }
 
     /// Odd positive integers `p < q` (section 3).

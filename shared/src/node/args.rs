@@ -34,11 +34,7 @@ pub fn exit_with(role: Role, result: anyhow::Result<()>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("{role}: {e:#}");
-            if e.downcast_ref::<ConfigError>().is_some() {
-                Exit::Config.into()
-            } else {
-                Exit::Failure.into()
-            }
+            Exit::for_failure::<ConfigError>(&e).into()
         }
     }
 }

@@ -10,7 +10,6 @@ use crate::clock::{cpu_time_s, monotonic_ns};
 use crate::config::RoleSettings;
 use crate::role::Role;
 use crate::rt::RtReport;
-use crate::Scenario;
 
 /// Percentiles of a histogram of nanoseconds, in microseconds.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -104,13 +103,6 @@ impl ProcessReport {
             );
         }
         self.wait = settings.wait.strategy.as_str().to_string();
-    }
-
-    /// [`ProcessReport::apply_settings`] with the settings of this report's role.
-    pub fn apply_realtime(&mut self, scenario: &Scenario) {
-        if let Ok(role) = self.role.parse() {
-            self.apply_settings(&scenario.settings(role));
-        }
     }
 }
 

@@ -123,13 +123,7 @@ where
             );
         }
         let deadline = monotonic_ns() + (allowed - idle).as_nanos() as u64;
-        let wake = settings.wait.wait(
-            inlet.listener(),
-            || inlet.has_samples(),
-            || inlet.drain(),
-            p.next_due_ns,
-            deadline,
-        )?;
+        let wake = settings.wait.wait_on(&inlet, p.next_due_ns, deadline)?;
         if wake == Wake::TerminationRequested {
             break Ended::Terminated;
         }

@@ -8,6 +8,7 @@
 
 pub mod compat;
 mod decide;
+pub mod handshake;
 pub mod launch;
 pub mod run_dir;
 pub mod summary;
@@ -91,23 +92,59 @@ fn resolve_valid(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Sc
     Ok(resolved)
 }
 
-/// Run the scenario as a pipeline of processes.
-pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<PipelineOutcome> {
-    let resolved = resolve_valid(scenario, options)?;
-    ipc::quiet_logging();
-    let cleaned_before = clean_dead_nodes();
-    let run_dir = run_dir::create(&options.out, &resolved.name)?;
-    let scenario_path = run_dir.join("scenario.toml");
-    std::fs::write(&scenario_path, resolved.to_toml_string())
-        .with_context(|| format!("writing {}", scenario_path.display()))?;
-    let prefix = run_dir::unique_prefix(&resolved.name);
-    let node = ipc::node("supervisor")?;
+/// Where one run lives: its directory, the scenario copy the processes
+/// read, and its service prefix.
+struct RunPlace {
+    run_dir: PathBuf,
+    scenario_path: PathBuf,
+    prefix: String,
+}
 
-    let started = Instant::now();
-    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
+impl RunPlace {
+    fn create(resolved: &Scenario, out: &std::path::Path, tag: &str) -> anyhow::Result<RunPlace> {
+        let run_dir = run_dir::create(out, tag)?;
+        let scenario_path = run_dir.join("scenario.toml");
+        std::fs::write(&scenario_path, resolved.to_toml_string())
+            .with_context(|| format!("writing {}", scenario_path.display()))?;
+        Ok(RunPlace {
+            run_dir,
+            scenario_path,
+            prefix: run_dir::unique_prefix(&resolved.name),
+        })
+    }
+
+    fn spawn(&self, resolved: &Scenario, role: Role) -> anyhow::Result<launch::Process> {
+        launch::spawn(
+            resolved,
+            role,
+            &self.scenario_path,
+            &self.prefix,
+            &self.run_dir,
+        )
+    }
+
+    /// Stop what was started and say in which run directory it failed.
+    fn abandon<E>(&self, processes: &mut [launch::Process], e: E, what: &str) -> anyhow::Error
+    where
+        E: Into<anyhow::Error>,
+    {
+        watch::kill_all(processes);
+        clean_dead_nodes();
+        e.into()
+            .context(format!("{what} (run directory {})", self.run_dir.display()))
+    }
+}
+
+/// Start every role, the plant first: it creates its services with its own
+/// layouts, which are checked before anything else opens them.
+fn start_all(
+    resolved: &Scenario,
+    place: &RunPlace,
+    startup: Duration,
+) -> anyhow::Result<Vec<launch::Process>> {
     let mut processes = Vec::new();
     for role in ROLES {
-        match launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir) {
+        match place.spawn(resolved, role) {
             Ok(p) => processes.push(p),
             Err(e) => {
                 watch::kill_all(&mut processes);
@@ -115,69 +152,62 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
             }
         }
         if role == Role::Plant {
-            // The plant creates its services first, with its own layouts.
             let plant = processes.last_mut().expect("just pushed");
-            if let Err(e) = compat::check_plant(&prefix, plant, startup) {
-                watch::kill_all(&mut processes);
-                clean_dead_nodes();
-                return Err(e).with_context(|| {
-                    format!(
-                        "checking the plant's sample types (run directory {})",
-                        run_dir.display()
-                    )
-                });
+            if let Err(e) = compat::check_plant(&place.prefix, plant, startup) {
+                return Err(place.abandon(&mut processes, e, "checking the plant's sample types"));
             }
         }
     }
-    let delivery = ipc::Delivery::for_mode(resolved.pipeline.mode);
-    let ports = launch::Ports {
-        prefix: &prefix,
-        delivery,
+    Ok(processes)
+}
+
+/// Run the scenario as a pipeline of processes.
+pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<PipelineOutcome> {
+    let resolved = resolve_valid(scenario, options)?;
+    ipc::quiet_logging();
+    let cleaned_before = clean_dead_nodes();
+    let place = RunPlace::create(&resolved, &options.out, &resolved.name)?;
+    let node = ipc::node("supervisor")?;
+    let started = Instant::now();
+    let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
+    let mut processes = start_all(&resolved, &place, startup)?;
+    let ports = handshake::Ports {
+        prefix: &place.prefix,
+        delivery: ipc::Delivery::for_mode(resolved.pipeline.mode),
         logger_listens: resolved.settings(Role::Logger).wait.strategy != WaitStrategy::Poll,
     };
-    if let Err(e) = launch::handshake(&node, &ports, &mut processes, startup, &|| {
-        node.wait(Duration::ZERO).is_err()
-    }) {
-        watch::kill_all(&mut processes);
-        clean_dead_nodes();
-        return Err(e).with_context(|| {
-            format!(
-                "starting the pipeline (run directory {})",
-                run_dir.display()
-            )
-        });
+    let interrupted = || node.wait(Duration::ZERO).is_err();
+    if let Err(e) = handshake::handshake(&node, &ports, &mut processes, startup, &interrupted) {
+        return Err(place.abandon(&mut processes, e, "starting the pipeline"));
     }
     let rule = |role: Role| resolved.settings(role).restart;
-    let mut respawn =
-        |role: Role| launch::spawn(&resolved, role, &scenario_path, &prefix, &run_dir);
+    let mut respawn = |role: Role| place.spawn(&resolved, role);
+    let restarter = watch::Restarter {
+        rule: &rule,
+        spawn: &mut respawn,
+    };
+    let steps = resolved.timing.steps();
     let (ending, exits, restarts) = watch::watch(
         &node,
-        &prefix,
+        &place.prefix,
         &mut processes,
-        resolved.timing.steps(),
+        steps,
         options.progress,
-        watch::Restarter {
-            rule: &rule,
-            spawn: &mut respawn,
-        },
+        restarter,
     )?;
-    let wall = started.elapsed().as_secs_f64();
-    let cleaned = cleaned_before + clean_dead_nodes();
-    let outcome = summary::build(
-        &resolved,
-        summary::RunFacts {
-            run_dir: &run_dir,
-            prefix: &prefix,
-            wall_s: wall,
-            cleaned_nodes: cleaned,
-        },
-        summary::Watched {
-            ending: &ending,
-            exits: &exits,
-            restarts: &restarts,
-        },
-    );
-    let path = run_dir.join("summary.json");
+    let facts = summary::RunFacts {
+        run_dir: &place.run_dir,
+        prefix: &place.prefix,
+        wall_s: started.elapsed().as_secs_f64(),
+        cleaned_nodes: cleaned_before + clean_dead_nodes(),
+    };
+    let watched = summary::Watched {
+        ending: &ending,
+        exits: &exits,
+        restarts: &restarts,
+    };
+    let outcome = summary::build(&resolved, facts, watched);
+    let path = place.run_dir.join(nbeam_report::summary::FILE_NAME);
     let text = outcome
         .summary
         .to_json_pretty()
@@ -210,7 +240,7 @@ pub fn exit_status(err: &anyhow::Error) -> Exit {
         }
         let exited = matches!(
             cause.downcast_ref(),
-            Some(launch::HandshakeError::Exited { .. })
+            Some(handshake::HandshakeError::Exited { .. })
         ) || matches!(
             cause.downcast_ref(),
             Some(compat::CompatError::Exited { .. })
@@ -228,28 +258,14 @@ pub fn check(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Vec<St
     let resolved = resolve_valid(scenario, options)?;
     ipc::quiet_logging();
     let mut passed = vec![format!("scenario {} is valid", resolved.name)];
-    let run_dir = run_dir::create(&options.out, &format!("{}-check", resolved.name))?;
-    let scenario_path = run_dir.join("scenario.toml");
-    std::fs::write(&scenario_path, resolved.to_toml_string())
-        .with_context(|| format!("writing {}", scenario_path.display()))?;
-    let prefix = run_dir::unique_prefix(&resolved.name);
+    let place = RunPlace::create(&resolved, &options.out, &format!("{}-check", resolved.name))?;
     let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
-    let mut plant = vec![launch::spawn(
-        &resolved,
-        Role::Plant,
-        &scenario_path,
-        &prefix,
-        &run_dir,
-    )?];
-    let result = compat::check_plant(&prefix, &mut plant[0], startup);
+    let mut plant = vec![place.spawn(&resolved, Role::Plant)?];
+    if let Err(e) = compat::check_plant(&place.prefix, &mut plant[0], startup) {
+        return Err(place.abandon(&mut plant, e, "checking the plant's sample types"));
+    }
     watch::kill_all(&mut plant);
     clean_dead_nodes();
-    result.with_context(|| {
-        format!(
-            "checking the plant's sample types (run directory {})",
-            run_dir.display()
-        )
-    })?;
     passed.push(format!(
         "the plant ({}) offers nbeam::Measurement and nbeam::Command with the ABI's layouts",
         plant[0].program

@@ -143,7 +143,7 @@ pub enum LoadError {
     NoTuning { origin: String },
     #[error(transparent)]
     Scenario(#[from] ConfigError),
-    #[error("{origin}: invalid [tuning] section:\n{}", list(problems))]
+    #[error("{origin}: invalid [tuning] section:\n{}", Problem::list(problems))]
     Invalid {
         origin: String,
         problems: Vec<Problem>,
@@ -157,14 +157,6 @@ impl LoadError {
             message: message.into(),
         }
     }
-}
-
-fn list(problems: &[Problem]) -> String {
-    problems
-        .iter()
-        .map(|p| format!("  - {p}"))
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 /// A parsed tuning file; [`TuningFile::plan`] validates it.
