@@ -49,18 +49,16 @@ mod tests {
     use super::*;
     use nbeam_shared::Coefficients;
 
+    fn smc(upsilon: f64, k: f64, k1_min: f64) -> Smc {
+        let gains = SmcGains { upsilon, k, k1_min };
+        Smc::new(gains, Coefficients::PAPER.nominal())
+    }
+
     #[test]
     fn equivalent_control_cancels_s_dot_for_the_nominal_model() {
         // (59): with u = u_eq and d = 0, s' = Υ x2 + f + g(x) u = 0.
         let model = Coefficients::PAPER.nominal();
-        let smc = Smc::new(
-            SmcGains {
-                upsilon: 2.0,
-                k: 0.0,
-                k1_min: 97.4,
-            },
-            model,
-        );
+        let smc = smc(2.0, 0.0, 97.4);
         let est = EstimateOut {
             seq: 0,
             x_hat: [0.0, 0.0],
@@ -79,15 +77,7 @@ mod tests {
 
     #[test]
     fn switching_term_pushes_towards_the_surface() {
-        let model = Coefficients::PAPER.nominal();
-        let smc = Smc::new(
-            SmcGains {
-                upsilon: 1.0,
-                k: 10.0,
-                k1_min: 94.8,
-            },
-            model,
-        );
+        let smc = smc(1.0, 10.0, 94.8);
         for (x1, x2) in [(0.5, 1.0), (-1.2, -3.0), (0.0, 0.3)] {
             let est = EstimateOut {
                 seq: 0,
@@ -98,6 +88,7 @@ mod tests {
             let s = smc.surface(x1, x2);
             let cmd = smc.step(&est);
             // With the true K1 = 97.4 and d = 0: s s' ≤ -K |s|.
+            let model = Coefficients::PAPER.nominal();
             let s_dot = x2 + model.acceleration(x1, 97.4, cmd.u);
             assert!(s * s_dot <= -10.0 * s.abs() + 1e-9);
         }

@@ -9,27 +9,22 @@ pub struct Embedded {
     pub text: &'static str,
 }
 
+/// A scenario file of `configs/`, embedded under its name.
+macro_rules! embedded {
+    ($name:literal, $file:literal) => {
+        Embedded {
+            name: $name,
+            file: concat!("configs/", $file),
+            text: include_str!(concat!("../../configs/", $file)),
+        }
+    };
+}
+
 pub const PAPER: [Embedded; 4] = [
-    Embedded {
-        name: "tsmc",
-        file: "configs/paper-7.1-tsmc.toml",
-        text: include_str!("../../configs/paper-7.1-tsmc.toml"),
-    },
-    Embedded {
-        name: "tsmc_saturated",
-        file: "configs/paper-7.2-tsmc-saturated.toml",
-        text: include_str!("../../configs/paper-7.2-tsmc-saturated.toml"),
-    },
-    Embedded {
-        name: "adaptive",
-        file: "configs/paper-7.3-adaptive.toml",
-        text: include_str!("../../configs/paper-7.3-adaptive.toml"),
-    },
-    Embedded {
-        name: "smc",
-        file: "configs/paper-7.4-smc.toml",
-        text: include_str!("../../configs/paper-7.4-smc.toml"),
-    },
+    embedded!("tsmc", "paper-7.1-tsmc.toml"),
+    embedded!("tsmc_saturated", "paper-7.2-tsmc-saturated.toml"),
+    embedded!("adaptive", "paper-7.3-adaptive.toml"),
+    embedded!("smc", "paper-7.4-smc.toml"),
 ];
 
 /// The default scenario: section 7.3, the adaptive loop.

@@ -1,31 +1,12 @@
 //! The `supervisor` command line as a user meets it.
 
-use std::process::Command;
+mod common;
 
-use serde_json::Value;
-
-fn supervisor(args: &[&str]) -> std::process::Output {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_supervisor"));
-    nbeam_testkit::Domain::shared().isolate(&mut cmd);
-    cmd.args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("supervisor runs")
-}
-
-fn json_of(out: &std::process::Output) -> Value {
-    assert!(
-        out.status.success(),
-        "status {:?}, stderr {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
-}
+use common::{config_with, json_of, supervisor, supervisor_ok, Scratch};
 
 #[test]
 fn simulate_without_config_runs_the_adaptive_scenario_and_prints_the_keys() {
-    let v = json_of(&supervisor(&["simulate", "--json"]));
+    let v = json_of(&supervisor_ok(&["simulate", "--json"]));
     assert_eq!(v["scenario"], "adaptive");
     assert_eq!(v["mode"], "inproc");
     assert_eq!(v["steps"], 10_000);
@@ -53,18 +34,18 @@ fn simulate_without_config_runs_the_adaptive_scenario_and_prints_the_keys() {
 
 #[test]
 fn simulate_a_config_file_matches_the_embedded_copy() {
-    let file = json_of(&supervisor(&[
+    let file = json_of(&supervisor_ok(&[
         "simulate",
         "../configs/paper-7.3-adaptive.toml",
         "--json",
     ]));
-    let embedded = json_of(&supervisor(&["simulate", "--json"]));
+    let embedded = json_of(&supervisor_ok(&["simulate", "--json"]));
     assert_eq!(file["trajectory_digest"], embedded["trajectory_digest"]);
 }
 
 #[test]
 fn table2_rows_are_the_four_scenarios() {
-    let v = json_of(&supervisor(&["table2", "--json", "--seeds", "2"]));
+    let v = json_of(&supervisor_ok(&["table2", "--json", "--seeds", "2"]));
     let names: Vec<&str> = v["rows"]
         .as_array()
         .expect("rows")
@@ -77,9 +58,8 @@ fn table2_rows_are_the_four_scenarios() {
 
 #[test]
 fn a_config_error_exits_2_and_names_file_and_key() {
-    let dir = std::env::temp_dir().join(format!("nbeam-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let bad = dir.join("bad.toml");
+    let scratch = Scratch::new("cli");
+    let bad = scratch.0.join("bad.toml");
     let text = std::fs::read_to_string("../configs/paper-7.1-tsmc.toml")
         .expect("config")
         .replace("q1 = 5", "q1 = 4");
@@ -94,7 +74,6 @@ fn a_config_error_exits_2_and_names_file_and_key() {
     let missing = supervisor(&["simulate", "/nonexistent.toml"]);
     assert_eq!(missing.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("/nonexistent.toml"));
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// A plant command that fails before it opens its services (a Python
@@ -102,29 +81,20 @@ fn a_config_error_exits_2_and_names_file_and_key() {
 /// process: exit status 3, naming the plant and quoting its log.
 #[test]
 fn a_plant_that_exits_before_opening_its_services_fails_the_run_with_status_3() {
-    let dir = std::env::temp_dir().join(format!("nbeam-early-exit-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let base = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../configs/paper-7.2-tsmc-saturated.toml"
-    ))
-    .expect("paper config");
-    let config = dir.join("early-exit.toml");
-    let text = format!(
-        "{base}\n[processes.plant]\ncommand = [\"sh\", \"-c\", \"echo 'ModuleNotFoundError: iceoryx2' >&2; exit 1\"]\n"
-    );
-    std::fs::write(&config, text).expect("write config");
+    let scratch = Scratch::new("early-exit");
+    let plant = "[processes.plant]\ncommand = [\"sh\", \"-c\", \"echo 'ModuleNotFoundError: iceoryx2' >&2; exit 1\"]\n";
+    let base = "../configs/paper-7.2-tsmc-saturated.toml";
+    let config = config_with(&scratch.0, "early-exit.toml", base, plant);
     let out = supervisor(&[
         "run",
-        config.to_str().expect("utf-8"),
+        &config,
         "--mode",
         "lockstep",
         "--out",
-        dir.to_str().expect("utf-8"),
+        scratch.path(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "stderr: {err}");
     assert!(err.contains("plant"), "{err}");
     assert!(err.contains("ModuleNotFoundError: iceoryx2"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

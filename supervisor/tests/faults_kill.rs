@@ -107,38 +107,31 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
 
 const SEEDS: [u64; 2] = [1, 2];
 
-/// A plant killed mid-run: exit 3 naming the plant, log complete to the
-/// period it reports, no orphan, no leftover shared memory, next run clean.
-#[test]
-fn killing_the_plant_fails_the_run_cleanly_and_keeps_the_log() {
-    for seed in SEEDS {
-        kill_role_at_random_tick("plant", seed);
-    }
+/// One test a role: kill -9 of the role at a pseudo-random period of a
+/// realtime run, for every seed.
+macro_rules! kill_tests {
+    ($($(#[$doc:meta])* $name:ident: $role:literal;)*) => {$(
+        $(#[$doc])*
+        #[test]
+        fn $name() {
+            for seed in SEEDS {
+                kill_role_at_random_tick($role, seed);
+            }
+        }
+    )*};
 }
 
-/// Same property for the estimator.
-#[test]
-fn killing_the_estimator_fails_the_run_cleanly_and_keeps_the_log() {
-    for seed in SEEDS {
-        kill_role_at_random_tick("estimator", seed);
-    }
-}
-
-/// Same property for the controller.
-#[test]
-fn killing_the_controller_fails_the_run_cleanly_and_keeps_the_log() {
-    for seed in SEEDS {
-        kill_role_at_random_tick("controller", seed);
-    }
-}
-
-/// A killed logger stops the run after the others are stopped; what it had
-/// flushed is a gap-free prefix of the run.
-#[test]
-fn killing_the_logger_stops_the_others_and_keeps_what_was_flushed() {
-    for seed in SEEDS {
-        kill_role_at_random_tick("logger", seed);
-    }
+kill_tests! {
+    /// A plant killed mid-run: exit 3 naming the plant, log complete to the
+    /// period it reports, no orphan, no leftover shared memory, next run clean.
+    killing_the_plant_fails_the_run_cleanly_and_keeps_the_log: "plant";
+    /// Same property for the estimator.
+    killing_the_estimator_fails_the_run_cleanly_and_keeps_the_log: "estimator";
+    /// Same property for the controller.
+    killing_the_controller_fails_the_run_cleanly_and_keeps_the_log: "controller";
+    /// A killed logger stops the run after the others are stopped; what it had
+    /// flushed is a gap-free prefix of the run.
+    killing_the_logger_stops_the_others_and_keeps_what_was_flushed: "logger";
 }
 
 /// `restart = "on-failure"`: a controller killed mid-run is started again,

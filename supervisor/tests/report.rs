@@ -15,7 +15,11 @@ use serde_json::Value;
 
 const TOPICS: [&str; 4] = ["measurement", "truth", "estimate", "command"];
 
-const ADAPTIVE: &str = "../configs/paper-7.3-adaptive.toml";
+/// The arguments of a run of the adaptive scenario in `mode` for `seconds`.
+fn adaptive<'a>(mode: &'a str, seconds: &'a str) -> [&'a str; 5] {
+    let config = "../configs/paper-7.3-adaptive.toml";
+    [config, "--mode", mode, "--duration", seconds]
+}
 
 /// A topic's CSV as rows keyed by `seq`, each row by column name.
 fn csv_rows(path: &Path) -> BTreeMap<u64, BTreeMap<String, String>> {
@@ -139,8 +143,7 @@ fn run_dir_of(summary: &Value) -> PathBuf {
 fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-mcap");
-    let args = [ADAPTIVE, "--mode", "lockstep", "--duration", "1"];
-    let f = run_json(scratch.path(), &args);
+    let f = run_json(scratch.path(), &adaptive("lockstep", "1"));
     let s = &f.summary;
     assert_eq!(f.code, Some(0), "{s:#}");
     let steps = s["steps"].as_u64().expect("steps");
@@ -224,8 +227,7 @@ fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
 fn a_killed_logger_leaves_every_flushed_chunk_readable() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-kill");
-    let args = [ADAPTIVE, "--mode", "realtime", "--duration", "4"];
-    let child = spawn_run(scratch.path(), &args);
+    let child = spawn_run(scratch.path(), &adaptive("realtime", "4"));
 
     // Wait for the logger, then for a few chunks to reach the file.
     let pid = wait_for(Duration::from_secs(20), Duration::from_millis(10), || {

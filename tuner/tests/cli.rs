@@ -236,35 +236,17 @@ fn pipeline_trials_cost_exactly_what_inproc_trials_cost() {
         ),
     );
     let cfg = cfg.to_str().expect("utf-8");
-    let inproc = tuner(&[
-        cfg,
-        "--json",
-        "--out",
-        scratch.0.join("a").to_str().expect("utf-8"),
-    ]);
-    assert_eq!(
-        inproc.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&inproc.stderr)
-    );
-    let piped = tuner(&[
-        cfg,
-        "--mode",
-        "pipeline",
-        "--jobs",
-        "2",
-        "--json",
-        "--out",
-        scratch.0.join("b").to_str().expect("utf-8"),
-    ]);
-    assert_eq!(
-        piped.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&piped.stderr)
-    );
-    let (a, b) = (json_of(&inproc), json_of(&piped));
+    let tuned = |args: &[&str], out: &str| {
+        let out = scratch.0.join(out);
+        let mut all = vec![cfg, "--json", "--out", out.to_str().expect("utf-8")];
+        all.extend(args);
+        let o = tuner(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(0), "{args:?}: {err}");
+        json_of(&o)
+    };
+    let a = tuned(&[], "a");
+    let b = tuned(&["--mode", "pipeline", "--jobs", "2"], "b");
     assert_eq!(b["mode"], "pipeline");
     assert_eq!(b["failed_trials"], 0, "{b:#}");
     for key in ["baseline", "best"] {
