@@ -30,7 +30,7 @@ enum Command {
         config: Option<PathBuf>,
         /// Clock mode, overriding pipeline.mode.
         #[arg(long, value_enum)]
-        mode: Option<Mode>,
+        mode: Option<ClockMode>,
         /// Simulated seconds, overriding timing.duration.
         #[arg(long)]
         duration: Option<f64>,
@@ -95,12 +95,6 @@ enum Command {
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
         seeds: u64,
     },
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum Mode {
-    Realtime,
-    Lockstep,
 }
 
 fn load(config: Option<&PathBuf>) -> Result<Scenario, ConfigError> {
@@ -212,7 +206,7 @@ fn table2(json_out: bool, seeds: u64) -> anyhow::Result<()> {
 
 fn run(
     config: Option<PathBuf>,
-    mode: Option<Mode>,
+    mode: Option<ClockMode>,
     duration: Option<f64>,
     out: PathBuf,
     json_out: bool,
@@ -221,10 +215,7 @@ fn run(
     use std::io::IsTerminal;
     let scenario = load(config.as_ref())?;
     let options = pipeline::RunOptions {
-        mode: mode.map(|m| match m {
-            Mode::Realtime => ClockMode::Realtime,
-            Mode::Lockstep => ClockMode::Lockstep,
-        }),
+        mode,
         duration,
         out,
         progress: !json_out && std::io::stderr().is_terminal(),

@@ -37,8 +37,9 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
     assert_eq!(s["ending"]["process"], role, "{context}: {:#}", s["ending"]);
     let how = s["ending"]["how"].as_str().unwrap_or("");
     assert!(how.contains("SIGKILL"), "{context}: ending.how {how:?}");
-    // The period of the failure, from the plant's status (ten a second),
-    // against the rows the logger had flushed (every 0.1 s) at the kill.
+    // The period of the failure against the rows the logger had flushed
+    // (every 0.1 s) at the kill; exactly the first period the log lacks
+    // while the logger lives to report (below).
     let tick = s["ending"]["tick"].as_u64().expect("ending.tick");
     assert!(
         tick + 400 >= observed && tick <= observed + 400,
@@ -85,6 +86,13 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
         assert!(
             through < ticks,
             "{context}: through {through}, ticks {ticks}"
+        );
+    }
+    if role != "logger" {
+        assert_eq!(
+            tick,
+            through + 1,
+            "{context}: the failure's period is the first the log lacks"
         );
     }
     assert_log_complete_through(&run_dir, through, &context);
