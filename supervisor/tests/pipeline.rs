@@ -115,6 +115,11 @@ fn two_pipelines_at_once_do_not_see_each_other() {
 /// services and its leftover check only its own files, while the other runs.
 #[test]
 fn two_suites_in_their_own_domains_run_at_once_and_each_cleans_up() {
+    // testkit names the variable without depending on shared: the two agree.
+    assert_eq!(
+        nbeam_testkit::domain::DOMAIN_ENV,
+        nbeam_shared::ipc::DOMAIN_ENV
+    );
     let scratch = Scratch::new("domains");
     let domains = [
         nbeam_testkit::Domain::new("a"),
