@@ -3,6 +3,7 @@
 //! power used by every terminal sliding law, Lemma 1's bound, and the records
 //! that pass between stages.
 
+pub mod abi;
 pub mod clock;
 pub mod config;
 pub mod digest;

@@ -9,55 +9,69 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use crate::record::{CommandOut, EstimateOut, MeasurementIn};
+use crate::abi::{FlagDesc, SampleDesc, END_FLAG, INPUT_REJECTED_FLAG};
+use crate::record::{command_flags, CommandOut, EstimateOut, MeasurementIn};
+use crate::sample;
+
+pub use crate::abi::{Described, ABI_VERSION};
 
 /// Set on the last sample of a run on every topic: the producer stops after it.
-pub const FLAG_END: u32 = 1 << 31;
+pub const FLAG_END: u32 = 1 << END_FLAG.bit;
 
 /// Set on an estimate or command that answers a rejected input (a non-finite
 /// value, or a stamp earlier than the previous one): its values are not
 /// computed from it, and a command so flagged carries the safe command.
-pub const FLAG_INPUT_REJECTED: u32 = 1 << 30;
+pub const FLAG_INPUT_REJECTED: u32 = 1 << INPUT_REJECTED_FLAG.bit;
 
-/// Measurement `k`, published by the plant (or the actuator) at tick `k`.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("nbeam::Measurement")]
-#[repr(C)]
-pub struct Measurement {
-    /// Tick index `k`, from 0, +1 per period.
-    pub seq: u64,
-    /// Simulated (plant) time `t_k = k Ts`, s.
-    pub t: f64,
-    /// CLOCK_MONOTONIC when published, ns.
-    pub stamp_ns: u64,
-    /// Output `y = x1 + v`.
-    pub y: f64,
-    /// Directly measured `[x1, x2]` where the rig measures them.
-    pub x_measured: [f64; 2],
-    /// The command the plant actually applied over `[t_{k-1}, t_k)`, after its limits.
-    pub u_applied: f64,
-    /// `FLAG_END` on the last sample.
-    pub flags: u32,
-    pub _pad: u32,
+/// Bits of [`Measurement::flags`] below the end marker.
+pub mod measurement_flags {
+    /// The hardware's `read` failed or gave a non-finite value: `y` and
+    /// `x_measured` are NaN and the estimator rejects the sample.
+    pub const READ_FAULT: u32 = 1 << 0;
 }
 
-/// Truth at tick `k` (simulation only), published once command `k` is applied.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("nbeam::PlantTruth")]
-#[repr(C)]
-pub struct PlantTruth {
-    pub seq: u64,
-    pub t: f64,
-    pub stamp_ns: u64,
-    /// True `[x1, x2]` at `t_k`.
-    pub x: [f64; 2],
-    /// Disturbance `d(t_k)`.
-    pub d: f64,
-    /// The command applied over `[t_k, t_{k+1})`.
-    pub u_applied: f64,
-    /// `plant_flags` bits.
-    pub flags: u32,
-    pub _pad: u32,
+const MEASUREMENT_FLAGS: &[FlagDesc] = &[
+    FlagDesc {
+        bit: 0,
+        name: "READ_FAULT",
+        meaning: "the hardware's read failed or gave a non-finite value: y and x_measured are NaN",
+    },
+    END_FLAG,
+];
+
+sample! {
+    /// Measurement `k`, published by the plant (or the actuator) at tick `k`.
+    #[type_name("nbeam::Measurement")]
+    #[topic("measurement")]
+    #[flags(MEASUREMENT_FLAGS)]
+    #[end_sample("seq = the number of periods run; the reading at that tick (the state the last command left); u_applied = the last command applied")]
+    pub struct Measurement {
+        /// Tick index `k`, from 0, +1 per period.
+        #[unit("period k")]
+        pub seq: u64,
+        /// Plant time `t_k = k Ts`.
+        #[unit("s")]
+        pub t: f64,
+        /// CLOCK_MONOTONIC when published.
+        #[unit("ns")]
+        pub stamp_ns: u64,
+        /// Output `y = x1 + v`.
+        #[unit("m (scaled)")]
+        pub y: f64,
+        /// Directly measured `[x1, x2]` where the rig measures them.
+        #[unit("[x1, x2]")]
+        #[columns("x1_measured", "x2_measured")]
+        pub x_measured: [f64; 2],
+        /// The command the plant actually applied over `[t_{k-1}, t_k)`, after its limits (0 at k = 0).
+        #[unit("input u")]
+        pub u_applied: f64,
+        /// `READ_FAULT` (bit 0), `FLAG_END` (bit 31).
+        #[unit("bits")]
+        pub flags: u32,
+        /// Padding, 0.
+        #[unit("")]
+        pub _pad: u32,
+    }
 }
 
 /// Bits of [`PlantTruth::flags`].
@@ -72,53 +86,241 @@ pub mod plant_flags {
     pub const NON_FINITE_REPLACED: u32 = 1 << 3;
 }
 
-/// Estimate `k`, published by the estimator.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("nbeam::Estimate")]
-#[repr(C)]
-pub struct Estimate {
-    pub seq: u64,
-    pub stamp_ns: u64,
-    /// `[x̂1, x̂2]`.
-    pub x_hat: [f64; 2],
-    /// `K̂1`.
-    pub k1_hat: f64,
-    /// Diagonal of the covariance `P` (zeros for measured states).
-    pub p_diag: [f64; 3],
-    pub flags: u32,
-    pub _pad: u32,
+const TRUTH_FLAGS: &[FlagDesc] = &[
+    FlagDesc {
+        bit: 0,
+        name: "DEADLINE_MISSED",
+        meaning: "command k missed its deadline: the previous command was held",
+    },
+    FlagDesc {
+        bit: 1,
+        name: "SAFE_COMMAND",
+        meaning: "the safe command was applied (too many misses in a row, or a hardware fault)",
+    },
+    FlagDesc {
+        bit: 2,
+        name: "SATURATED",
+        meaning: "the plant's limits changed the command",
+    },
+    FlagDesc {
+        bit: 3,
+        name: "NON_FINITE_REPLACED",
+        meaning: "command k was not finite: the safe command was applied instead",
+    },
+    END_FLAG,
+];
+
+sample! {
+    /// Truth at tick `k` (simulation only), published once command `k` is applied.
+    #[type_name("nbeam::PlantTruth")]
+    #[topic("truth")]
+    #[flags(TRUTH_FLAGS)]
+    #[end_sample("seq, t, x and d at the tick after the last period; u_applied = NaN, since no period follows it")]
+    pub struct PlantTruth {
+        /// Tick index `k`.
+        #[unit("period k")]
+        pub seq: u64,
+        /// Plant time `t_k`.
+        #[unit("s")]
+        pub t: f64,
+        /// CLOCK_MONOTONIC when published.
+        #[unit("ns")]
+        pub stamp_ns: u64,
+        /// True `[x1, x2]` at `t_k`.
+        #[unit("[x1, x2]")]
+        #[columns("x1", "x2")]
+        pub x: [f64; 2],
+        /// Disturbance `d(t_k)`.
+        #[unit("force")]
+        pub d: f64,
+        /// The command applied over `[t_k, t_{k+1})`, after the plant's limits.
+        #[unit("input u")]
+        pub u_applied: f64,
+        /// `DEADLINE_MISSED` (1), `SAFE_COMMAND` (2), `SATURATED` (4), `NON_FINITE_REPLACED` (8), `FLAG_END` (bit 31).
+        #[unit("bits")]
+        pub flags: u32,
+        /// Padding, 0.
+        #[unit("")]
+        pub _pad: u32,
+    }
 }
 
-/// Command `k`, published by the controller.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("nbeam::Command")]
-#[repr(C)]
-pub struct Command {
-    pub seq: u64,
-    pub stamp_ns: u64,
-    /// Requested input `u_c` for `[t_k, t_{k+1})`.
-    pub u: f64,
-    /// Disturbance estimate `d̂` (`D̂` in the saturated law).
-    pub d_hat: f64,
-    /// Observer variable `s`.
-    pub s: f64,
-    /// Sliding variable `s2` (SMC: its `s`).
-    pub s2: f64,
-    /// `record::command_flags` bits, and `FLAG_END`.
-    pub flags: u32,
-    pub _pad: u32,
+const ESTIMATE_FLAGS: &[FlagDesc] = &[INPUT_REJECTED_FLAG, END_FLAG];
+
+sample! {
+    /// Estimate `k`, published by the estimator once measurement `k` is taken.
+    #[type_name("nbeam::Estimate")]
+    #[topic("estimate")]
+    #[flags(ESTIMATE_FLAGS)]
+    #[end_sample("seq = the end measurement's seq; every value 0")]
+    pub struct Estimate {
+        /// Tick index `k` of the measurement it answers.
+        #[unit("period k")]
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when published.
+        #[unit("ns")]
+        pub stamp_ns: u64,
+        /// `[x̂1, x̂2]`.
+        #[unit("[x1, x2]")]
+        #[columns("x1_hat", "x2_hat")]
+        pub x_hat: [f64; 2],
+        /// `K̂1`.
+        #[unit("stiffness")]
+        pub k1_hat: f64,
+        /// Diagonal of the covariance `P` (zeros for measured states).
+        #[unit("variance")]
+        #[columns("p11", "p22", "p33")]
+        pub p_diag: [f64; 3],
+        /// `FLAG_INPUT_REJECTED` (bit 30), `FLAG_END` (bit 31).
+        #[unit("bits")]
+        pub flags: u32,
+        /// Padding, 0.
+        #[unit("")]
+        pub _pad: u32,
+    }
 }
 
-/// Progress of the plant, published about ten times a second.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("nbeam::PlantStatus")]
-#[repr(C)]
-pub struct PlantStatus {
-    pub seq: u64,
-    pub t: f64,
-    pub loop_latency_p99_ns: u64,
-    pub deadline_misses: u64,
+const COMMAND_FLAGS: &[FlagDesc] = &[
+    FlagDesc {
+        bit: command_flags::SINGULARITY_FLOORED.trailing_zeros(),
+        name: "SINGULARITY_FLOORED",
+        meaning: "the |x1| floor of the singular term acted (ERRATA 5)",
+    },
+    FlagDesc {
+        bit: command_flags::NON_FINITE_REPLACED.trailing_zeros(),
+        name: "NON_FINITE_REPLACED",
+        meaning: "the law gave a non-finite value: the safe command was sent instead",
+    },
+    INPUT_REJECTED_FLAG,
+    END_FLAG,
+];
+
+sample! {
+    /// Command `k`, published by the controller once estimate `k` is taken.
+    #[type_name("nbeam::Command")]
+    #[topic("command")]
+    #[flags(COMMAND_FLAGS)]
+    #[end_sample("seq = the end measurement's seq; every value 0")]
+    pub struct Command {
+        /// Tick index `k` of the estimate it answers.
+        #[unit("period k")]
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when published.
+        #[unit("ns")]
+        pub stamp_ns: u64,
+        /// Requested input `u_c` for `[t_k, t_{k+1})`, before the plant's limits.
+        #[unit("input u")]
+        pub u: f64,
+        /// Disturbance estimate `d̂` (`D̂` in the saturated law).
+        #[unit("force")]
+        pub d_hat: f64,
+        /// Observer variable `s`.
+        #[unit("")]
+        pub s: f64,
+        /// Sliding variable `s2` (SMC: its `s`).
+        #[unit("")]
+        pub s2: f64,
+        /// `SINGULARITY_FLOORED` (1), `NON_FINITE_REPLACED` (2), `FLAG_INPUT_REJECTED` (bit 30), `FLAG_END` (bit 31).
+        #[unit("bits")]
+        pub flags: u32,
+        /// Padding, 0.
+        #[unit("")]
+        pub _pad: u32,
+    }
 }
+
+sample! {
+    /// Progress of the plant, published about ten times a second (safe overflow in every mode: it never holds the plant back).
+    #[type_name("nbeam::PlantStatus")]
+    #[topic("status")]
+    #[flags(&[])]
+    #[end_sample("")]
+    pub struct PlantStatus {
+        /// The last period begun.
+        #[unit("period k")]
+        pub seq: u64,
+        /// Its plant time.
+        #[unit("s")]
+        pub t: f64,
+        /// Loop latency p99 so far.
+        #[unit("ns")]
+        pub loop_latency_p99_ns: u64,
+        /// Deadline misses so far.
+        #[unit("count")]
+        pub deadline_misses: u64,
+    }
+}
+
+/// `RunInfo::mode`.
+pub mod run_modes {
+    pub const LOCKSTEP: u32 = 0;
+    pub const REALTIME: u32 = 1;
+}
+
+sample! {
+    /// What a process joining a running pipeline needs to know, published by the supervisor before the start request and kept as history (`history_size = 1`): a late subscriber receives it on connecting.
+    #[type_name("nbeam::RunInfo")]
+    #[topic("run_info")]
+    #[flags(&[])]
+    #[end_sample("")]
+    pub struct RunInfo {
+        /// `ABI_VERSION` of the pipeline: the sample layouts and the actuator's C ABI.
+        #[unit("version")]
+        pub abi_version: u32,
+        /// 0 lockstep, 1 real time.
+        #[unit("mode")]
+        pub mode: u32,
+        /// The period `Ts`.
+        #[unit("s")]
+        pub ts: f64,
+        /// Periods in the run (`timing.duration / Ts`).
+        #[unit("periods")]
+        pub steps: u64,
+        /// Command `k` is due this long after tick `k` (real time).
+        #[unit("ns")]
+        pub deadline_ns: u64,
+        /// Misses in a row before the safe command.
+        #[unit("periods")]
+        pub max_consecutive_misses: u32,
+        /// 1 when the plant publishes `truth` (a simulation).
+        #[unit("bool")]
+        pub has_truth: u32,
+        /// The safe command.
+        #[unit("input u")]
+        pub safe_command: f64,
+    }
+}
+
+impl RunInfo {
+    /// What a run of `scenario` is; `has_truth` when its plant is a simulation.
+    pub fn of(scenario: &crate::Scenario, has_truth: bool) -> RunInfo {
+        let p = &scenario.pipeline;
+        let ts_ns = (scenario.timing.ts * 1e9).round();
+        RunInfo {
+            abi_version: ABI_VERSION,
+            mode: match p.mode {
+                crate::config::ClockMode::Lockstep => run_modes::LOCKSTEP,
+                crate::config::ClockMode::Realtime => run_modes::REALTIME,
+            },
+            ts: scenario.timing.ts,
+            steps: scenario.timing.steps(),
+            deadline_ns: (p.deadline_fraction * ts_ns) as u64,
+            max_consecutive_misses: p.max_consecutive_misses,
+            has_truth: u32::from(has_truth),
+            safe_command: p.safe_command,
+        }
+    }
+}
+
+/// Every sample type of the pipeline, in the order the tables list them.
+pub const DESCRIPTIONS: [SampleDesc; 6] = [
+    Measurement::DESC,
+    PlantTruth::DESC,
+    Estimate::DESC,
+    Command::DESC,
+    PlantStatus::DESC,
+    RunInfo::DESC,
+];
 
 impl Measurement {
     pub fn to_input(&self) -> MeasurementIn {
@@ -170,67 +372,17 @@ impl Command {
     }
 }
 
-/// One row of an ABI table in docs/pipeline.md.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Field {
-    pub name: &'static str,
-    pub offset: usize,
-    pub ty: &'static str,
-}
-
-macro_rules! layout {
-    ($t:ty, $( $f:ident : $ty:literal ),* $(,)?) => {
-        &[ $( Field { name: stringify!($f), offset: core::mem::offset_of!($t, $f), ty: $ty } ),* ]
-    };
-}
-
-/// Field offsets of every sample, as docs/pipeline.md documents them.
-pub fn layouts() -> [(&'static str, usize, &'static [Field]); 5] {
-    [
-        (
-            "nbeam::Measurement",
-            core::mem::size_of::<Measurement>(),
-            layout!(Measurement, seq: "u64", t: "f64", stamp_ns: "u64", y: "f64",
-                x_measured: "[f64; 2]", u_applied: "f64", flags: "u32", _pad: "u32"),
-        ),
-        (
-            "nbeam::PlantTruth",
-            core::mem::size_of::<PlantTruth>(),
-            layout!(PlantTruth, seq: "u64", t: "f64", stamp_ns: "u64", x: "[f64; 2]",
-                d: "f64", u_applied: "f64", flags: "u32", _pad: "u32"),
-        ),
-        (
-            "nbeam::Estimate",
-            core::mem::size_of::<Estimate>(),
-            layout!(Estimate, seq: "u64", stamp_ns: "u64", x_hat: "[f64; 2]", k1_hat: "f64",
-                p_diag: "[f64; 3]", flags: "u32", _pad: "u32"),
-        ),
-        (
-            "nbeam::Command",
-            core::mem::size_of::<Command>(),
-            layout!(Command, seq: "u64", stamp_ns: "u64", u: "f64", d_hat: "f64", s: "f64",
-                s2: "f64", flags: "u32", _pad: "u32"),
-        ),
-        (
-            "nbeam::PlantStatus",
-            core::mem::size_of::<PlantStatus>(),
-            layout!(PlantStatus, seq: "u64", t: "f64", loop_latency_p99_ns: "u64",
-                deadline_misses: "u64"),
-        ),
-    ]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use core::mem::align_of;
+    use iceoryx2::prelude::ZeroCopySend;
 
     /// A field's name and offset.
     type PinnedField = (&'static str, usize);
 
     /// Every sample's size and field offsets, written out by hand: a foreign
     /// peer is built against these numbers, so changing one breaks the ABI.
-    const PINNED: [(&str, usize, &[PinnedField]); 5] = [
+    const PINNED: [(&str, usize, &[PinnedField]); 6] = [
         (
             "nbeam::Measurement",
             64,
@@ -296,25 +448,79 @@ mod tests {
                 ("deadline_misses", 24),
             ],
         ),
+        (
+            "nbeam::RunInfo",
+            48,
+            &[
+                ("abi_version", 0),
+                ("mode", 4),
+                ("ts", 8),
+                ("steps", 16),
+                ("deadline_ns", 24),
+                ("max_consecutive_misses", 32),
+                ("has_truth", 36),
+                ("safe_command", 40),
+            ],
+        ),
     ];
 
     #[test]
     fn sample_layouts_are_pinned() {
-        for ((name, size, fields), (pinned_name, pinned_size, pinned)) in
-            layouts().iter().zip(PINNED)
-        {
-            assert_eq!((*name, *size), (pinned_name, pinned_size));
-            let offsets: Vec<(&str, usize)> = fields.iter().map(|f| (f.name, f.offset)).collect();
-            assert_eq!(offsets, pinned, "{name}");
+        for (desc, (pinned_name, pinned_size, pinned)) in DESCRIPTIONS.iter().zip(PINNED) {
+            assert_eq!((desc.type_name, desc.size), (pinned_name, pinned_size));
+            let offsets: Vec<(&str, usize)> =
+                desc.fields.iter().map(|f| (f.name, f.offset)).collect();
+            assert_eq!(offsets, pinned, "{}", desc.type_name);
+            assert_eq!(desc.align, 8, "{}", desc.type_name);
         }
-        let aligns = [
-            align_of::<Measurement>(),
-            align_of::<PlantTruth>(),
-            align_of::<Estimate>(),
-            align_of::<Command>(),
-            align_of::<PlantStatus>(),
-        ];
-        assert_eq!(aligns, [8; 5]);
+    }
+
+    #[test]
+    fn fields_tile_each_sample_without_gaps() {
+        // A foreign struct written field after field has the same layout
+        // only if no field leaves implicit padding behind it.
+        for desc in DESCRIPTIONS {
+            let mut at = 0;
+            for f in desc.fields {
+                assert_eq!(f.offset, at, "{}.{}", desc.type_name, f.name);
+                at += f.kind.size();
+            }
+            assert_eq!(at, desc.size, "{}", desc.type_name);
+        }
+    }
+
+    #[test]
+    fn every_field_is_described() {
+        for desc in DESCRIPTIONS {
+            assert!(!desc.meaning().is_empty(), "{}", desc.type_name);
+            for f in desc.value_fields() {
+                assert!(!f.meaning().is_empty(), "{}.{}", desc.type_name, f.name);
+                if f.kind.len > 0 {
+                    assert_eq!(f.column_names().len(), f.kind.len, "{}.{}", desc.type_name, f.name);
+                }
+            }
+            let bits: Vec<u32> = desc.flags.iter().map(|b| b.bit).collect();
+            let mut sorted = bits.clone();
+            sorted.sort_unstable();
+            sorted.dedup();
+            assert_eq!(bits, sorted, "{}: flag bits ascending and distinct", desc.type_name);
+        }
+    }
+
+    #[test]
+    fn flag_constants_equal_their_descriptions() {
+        let bit = |d: &SampleDesc, name: &str| {
+            1u32 << d.flags.iter().find(|f| f.name == name).map(|f| f.bit).unwrap_or(99)
+        };
+        assert_eq!(bit(&Measurement::DESC, "READ_FAULT"), measurement_flags::READ_FAULT);
+        assert_eq!(bit(&Measurement::DESC, "FLAG_END"), FLAG_END);
+        assert_eq!(bit(&PlantTruth::DESC, "DEADLINE_MISSED"), plant_flags::DEADLINE_MISSED);
+        assert_eq!(bit(&PlantTruth::DESC, "SAFE_COMMAND"), plant_flags::SAFE_COMMAND);
+        assert_eq!(bit(&PlantTruth::DESC, "SATURATED"), plant_flags::SATURATED);
+        assert_eq!(bit(&PlantTruth::DESC, "NON_FINITE_REPLACED"), plant_flags::NON_FINITE_REPLACED);
+        assert_eq!(bit(&Estimate::DESC, "FLAG_INPUT_REJECTED"), FLAG_INPUT_REJECTED);
+        assert_eq!(bit(&Command::DESC, "SINGULARITY_FLOORED"), command_flags::SINGULARITY_FLOORED);
+        assert_eq!(bit(&Command::DESC, "NON_FINITE_REPLACED"), command_flags::NON_FINITE_REPLACED);
     }
 
     #[test]
@@ -326,24 +532,23 @@ mod tests {
             assert_eq!(Estimate::type_name(), "nbeam::Estimate");
             assert_eq!(Command::type_name(), "nbeam::Command");
             assert_eq!(PlantStatus::type_name(), "nbeam::PlantStatus");
+            assert_eq!(RunInfo::type_name(), "nbeam::RunInfo");
+        }
+        for desc in DESCRIPTIONS {
+            assert_eq!(desc.type_name, format!("nbeam::{}", desc.rust_name));
         }
     }
 
     #[test]
-    fn pipeline_doc_tables_match_the_layout() {
+    fn pipeline_doc_tables_are_the_generated_ones() {
         let doc = include_str!("../../docs/pipeline.md");
-        for (name, size, fields) in layouts() {
+        for desc in DESCRIPTIONS {
+            let table = crate::abi::markdown::table(&desc);
             assert!(
-                doc.contains(&format!("`{name}` ({size} bytes")),
-                "docs/pipeline.md lacks the heading for {name} ({size} bytes)"
+                doc.contains(&table),
+                "docs/pipeline.md lacks the table of {} as `supervisor abi --markdown` prints it:\n{table}",
+                desc.type_name
             );
-            for f in fields {
-                let row = format!("| `{}` | {} | {} |", f.name, f.offset, f.ty);
-                assert!(
-                    doc.contains(&row),
-                    "docs/pipeline.md lacks row {row} of {name}"
-                );
-            }
         }
     }
 }

@@ -69,6 +69,12 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
     },
+    /// Print what is generated from the sample descriptions: the C header of
+    /// the actuator library, the Python `ctypes` module, or the ABI tables.
+    Abi {
+        #[command(flatten)]
+        what: AbiOutput,
+    },
     /// Run one pipeline process (the supervisor starts these itself).
     #[command(hide = true)]
     Node(node_dispatch::NodeCommand),
@@ -95,6 +101,34 @@ enum Command {
         #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
         seeds: u64,
     },
+}
+
+/// Exactly one of the generated texts.
+#[derive(clap::Args)]
+#[group(required = true, multiple = false)]
+struct AbiOutput {
+    /// `nbeam_actuator.h` (checked in as actuator/include/nbeam_actuator.h).
+    #[arg(long)]
+    c_header: bool,
+    /// `nbeam_abi.py` (checked in as examples/python_actuator/nbeam_abi.py).
+    #[arg(long)]
+    python: bool,
+    /// The ABI tables of docs/pipeline.md.
+    #[arg(long)]
+    markdown: bool,
+}
+
+fn abi(what: &AbiOutput) {
+    use nbeam_shared::abi;
+    use nbeam_shared::samples::DESCRIPTIONS;
+    let text = if what.c_header {
+        abi::c::header()
+    } else if what.python {
+        abi::python::module()
+    } else {
+        abi::markdown::tables(&DESCRIPTIONS)
+    };
+    print!("{text}");
 }
 
 fn load(config: Option<&PathBuf>) -> Result<Scenario, ConfigError> {
@@ -287,6 +321,10 @@ fn main() -> ExitCode {
         Command::Report { run_dir } => report(&run_dir),
         Command::Export { run_dir, out, .. } => export(&run_dir, out.as_deref()),
         Command::Table2 { json, seeds } => table2(json, seeds),
+        Command::Abi { what } => {
+            abi(&what);
+            Ok(())
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

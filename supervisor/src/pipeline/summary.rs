@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::de::DeserializeOwned;
 
 use nbeam_logger::process::LoggerReport;
-use nbeam_plant::process::PlantReport;
+use nbeam_actuator::ActuatorReport as PlantReport;
 use nbeam_report::summary::{
     Counters, CpuSummary, EndingSummary, PipelineStats, ProcessSummary, RestartSummary,
 };

@@ -1,5 +1,5 @@
-//! The plant's ports: what it publishes each period, the commands it waits
-//! for, and the supervisor's start and stop requests.
+//! The actuator's ports: what it publishes each period, the commands it
+//! waits for, and the supervisor's start and stop requests.
 
 use std::time::Duration;
 
@@ -9,17 +9,28 @@ use iceoryx2::port::listener::Listener;
 use nbeam_shared::clock::{monotonic_ns, until};
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::ipc::{self, control, topic, Delivery, Inlet, Ipc, Outlet, Wake};
-use nbeam_shared::record::MeasurementIn;
 use nbeam_shared::samples::{Command, Measurement, PlantStatus, PlantTruth, FLAG_END};
 
-use crate::simulated::Truth;
+use crate::hardware::Truth;
 
 pub struct Ports {
     pub measurements: Outlet<Measurement>,
-    pub truths: Outlet<PlantTruth>,
+    /// Only a simulation has a truth to publish.
+    pub truths: Option<Outlet<PlantTruth>>,
     pub status: Outlet<PlantStatus>,
     pub commands: Inlet<Command>,
     pub control: Listener<Ipc>,
+}
+
+/// Measurement `k` as the actuator publishes it (the stamp is added on send).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outgoing {
+    pub seq: u64,
+    pub t: f64,
+    pub y: f64,
+    pub x_measured: [f64; 2],
+    pub u_applied_prev: f64,
+    pub flags: u32,
 }
 
 impl Ports {
@@ -27,12 +38,18 @@ impl Ports {
         node: &iceoryx2::node::Node<Ipc>,
         prefix: &str,
         mode: ClockMode,
+        with_truth: bool,
     ) -> anyhow::Result<Ports> {
         let delivery = Delivery::for_mode(mode);
         let (_, control_service) = ipc::open_event(node, prefix, topic::CONTROL)?;
+        let truths = if with_truth {
+            Some(Outlet::open(node, prefix, topic::TRUTH, delivery)?)
+        } else {
+            None
+        };
         Ok(Ports {
             measurements: Outlet::open(node, prefix, topic::MEASUREMENT, delivery)?,
-            truths: Outlet::open(node, prefix, topic::TRUTH, delivery)?,
+            truths,
             // Progress is informational: it never holds the plant back.
             status: Outlet::open(node, prefix, topic::STATUS, Delivery::Overwrite)?,
             commands: Inlet::open(node, prefix, topic::COMMAND, delivery)?,
@@ -44,7 +61,7 @@ impl Ports {
     }
 
     /// Publish measurement `m`, stamped now; returns the stamp.
-    pub fn send_measurement(&self, m: &MeasurementIn, flags: u32) -> anyhow::Result<u64> {
+    pub fn send_measurement(&self, m: &Outgoing) -> anyhow::Result<u64> {
         let stamp_ns = monotonic_ns();
         self.measurements.send(Measurement {
             seq: m.seq,
@@ -53,16 +70,26 @@ impl Ports {
             y: m.y,
             x_measured: m.x_measured,
             u_applied: m.u_applied_prev,
-            flags,
+            flags: m.flags,
             _pad: 0,
         })?;
         Ok(stamp_ns)
     }
 
-    pub fn send_truth(&self, truth: &Truth, u_applied: f64, flags: u32) -> anyhow::Result<()> {
-        self.truths.send(PlantTruth {
-            seq: truth.seq,
-            t: truth.t,
+    /// Truth `seq` with the command applied after it (simulation only).
+    pub fn send_truth(
+        &self,
+        (seq, t): (u64, f64),
+        truth: Option<Truth>,
+        u_applied: f64,
+        flags: u32,
+    ) -> anyhow::Result<()> {
+        let (Some(out), Some(truth)) = (&self.truths, truth) else {
+            return Ok(());
+        };
+        out.send(PlantTruth {
+            seq,
+            t,
             stamp_ns: monotonic_ns(),
             x: truth.x,
             d: truth.d,
@@ -73,11 +100,14 @@ impl Ports {
         Ok(())
     }
 
-    /// The end marker on every topic the plant owns lets each stage stop.
-    /// Truth's carries no applied command (NaN): no period follows it.
-    pub fn send_end(&self, m: &MeasurementIn, truth: &Truth) -> anyhow::Result<()> {
-        self.send_measurement(m, FLAG_END)?;
-        self.send_truth(truth, f64::NAN, FLAG_END)
+    /// The end marker on every topic the actuator owns lets each stage
+    /// stop. Truth's carries no applied command (NaN): no period follows it.
+    pub fn send_end(&self, m: &Outgoing, truth: Option<Truth>) -> anyhow::Result<()> {
+        self.send_measurement(&Outgoing {
+            flags: m.flags | FLAG_END,
+            ..*m
+        })?;
+        self.send_truth((m.seq, m.t), truth, f64::NAN, FLAG_END)
     }
 
     /// Whether the supervisor asked to stop since the last look.
