@@ -25,57 +25,14 @@ import tomllib
 
 import iceoryx2 as iox2
 
-FLAG_END = 1 << 31
+# The sample types and flag bits, generated from the pipeline's one description
+# of them (nbeam_abi.py, next to this file: `supervisor abi --python`).
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+sys.dont_write_bytecode = True  # no __pycache__ left in the checkout
+from nbeam_abi import FLAG_END, Command, Measurement, PlantStatus  # noqa: E402
+
+# The ids of the events on <prefix>/control (README, actuator contract).
 START, STOP = 1, 2
-
-
-class Measurement(ctypes.Structure):
-    _fields_ = [
-        ("seq", ctypes.c_uint64),
-        ("t", ctypes.c_double),
-        ("stamp_ns", ctypes.c_uint64),
-        ("y", ctypes.c_double),
-        ("x_measured", ctypes.c_double * 2),
-        ("u_applied", ctypes.c_double),
-        ("flags", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "nbeam::Measurement"
-
-
-class Command(ctypes.Structure):
-    _fields_ = [
-        ("seq", ctypes.c_uint64),
-        ("stamp_ns", ctypes.c_uint64),
-        ("u", ctypes.c_double),
-        ("d_hat", ctypes.c_double),
-        ("s", ctypes.c_double),
-        ("s2", ctypes.c_double),
-        ("flags", ctypes.c_uint32),
-        ("_pad", ctypes.c_uint32),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "nbeam::Command"
-
-
-class PlantStatus(ctypes.Structure):
-    """Progress, about ten times a second (optional for an actuator)."""
-
-    _fields_ = [
-        ("seq", ctypes.c_uint64),
-        ("t", ctypes.c_double),
-        ("loop_latency_p99_ns", ctypes.c_uint64),
-        ("deadline_misses", ctypes.c_uint64),
-    ]
-
-    @staticmethod
-    def type_name() -> str:
-        return "nbeam::PlantStatus"
 
 
 class WrongMeasurement(ctypes.Structure):

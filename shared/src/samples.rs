@@ -56,14 +56,14 @@ sample! {
         #[unit("ns")]
         pub stamp_ns: u64,
         /// Output `y = x1 + v`.
-        #[unit("m (scaled)")]
+        #[unit("nondim.")]
         pub y: f64,
         /// Directly measured `[x1, x2]` where the rig measures them.
-        #[unit("[x1, x2]")]
+        #[unit("nondim.")]
         #[columns("x1_measured", "x2_measured")]
         pub x_measured: [f64; 2],
         /// The command the plant actually applied over `[t_{k-1}, t_k)`, after its limits (0 at k = 0).
-        #[unit("input u")]
+        #[unit("nondim.")]
         pub u_applied: f64,
         /// `READ_FAULT` (bit 0), `FLAG_END` (bit 31).
         #[unit("bits")]
@@ -127,14 +127,14 @@ sample! {
         #[unit("ns")]
         pub stamp_ns: u64,
         /// True `[x1, x2]` at `t_k`.
-        #[unit("[x1, x2]")]
+        #[unit("nondim.")]
         #[columns("x1", "x2")]
         pub x: [f64; 2],
         /// Disturbance `d(t_k)`.
-        #[unit("force")]
+        #[unit("nondim.")]
         pub d: f64,
         /// The command applied over `[t_k, t_{k+1})`, after the plant's limits.
-        #[unit("input u")]
+        #[unit("nondim.")]
         pub u_applied: f64,
         /// `DEADLINE_MISSED` (1), `SAFE_COMMAND` (2), `SATURATED` (4), `NON_FINITE_REPLACED` (8), `FLAG_END` (bit 31).
         #[unit("bits")]
@@ -152,7 +152,7 @@ sample! {
     #[type_name("nbeam::Estimate")]
     #[topic("estimate")]
     #[flags(ESTIMATE_FLAGS)]
-    #[end_sample("seq = the end measurement's seq; every value 0")]
+    #[end_sample("seq = the end measurement's seq, stamp_ns, flags = FLAG_END; every other field 0")]
     pub struct Estimate {
         /// Tick index `k` of the measurement it answers.
         #[unit("period k")]
@@ -161,11 +161,11 @@ sample! {
         #[unit("ns")]
         pub stamp_ns: u64,
         /// `[x̂1, x̂2]`.
-        #[unit("[x1, x2]")]
+        #[unit("nondim.")]
         #[columns("x1_hat", "x2_hat")]
         pub x_hat: [f64; 2],
         /// `K̂1`.
-        #[unit("stiffness")]
+        #[unit("nondim.")]
         pub k1_hat: f64,
         /// Diagonal of the covariance `P` (zeros for measured states).
         #[unit("variance")]
@@ -200,7 +200,7 @@ sample! {
     #[type_name("nbeam::Command")]
     #[topic("command")]
     #[flags(COMMAND_FLAGS)]
-    #[end_sample("seq = the end measurement's seq; every value 0")]
+    #[end_sample("seq = the end measurement's seq, stamp_ns, flags = FLAG_END; every other field 0")]
     pub struct Command {
         /// Tick index `k` of the estimate it answers.
         #[unit("period k")]
@@ -209,16 +209,16 @@ sample! {
         #[unit("ns")]
         pub stamp_ns: u64,
         /// Requested input `u_c` for `[t_k, t_{k+1})`, before the plant's limits.
-        #[unit("input u")]
+        #[unit("nondim.")]
         pub u: f64,
         /// Disturbance estimate `d̂` (`D̂` in the saturated law).
-        #[unit("force")]
+        #[unit("nondim.")]
         pub d_hat: f64,
         /// Observer variable `s`.
-        #[unit("")]
+        #[unit("nondim.")]
         pub s: f64,
         /// Sliding variable `s2` (SMC: its `s`).
-        #[unit("")]
+        #[unit("nondim.")]
         pub s2: f64,
         /// `SINGULARITY_FLOORED` (1), `NON_FINITE_REPLACED` (2), `FLAG_INPUT_REJECTED` (bit 30), `FLAG_END` (bit 31).
         #[unit("bits")]
@@ -286,7 +286,7 @@ sample! {
         #[unit("bool")]
         pub has_truth: u32,
         /// The safe command.
-        #[unit("input u")]
+        #[unit("nondim.")]
         pub safe_command: f64,
     }
 }

@@ -11,6 +11,7 @@ mod decide;
 pub mod handshake;
 pub mod launch;
 pub mod run_dir;
+pub mod run_info;
 pub mod summary;
 pub mod watch;
 
@@ -39,6 +40,7 @@ use anyhow::Context;
 use iceoryx2::prelude::*;
 
 use nbeam_shared::ipc;
+use nbeam_shared::samples::RunInfo;
 use nbeam_shared::Scenario;
 
 /// The scenario the processes read: overrides applied and `[model.beam]`
@@ -176,6 +178,11 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         delivery: ipc::Delivery::for_mode(resolved.pipeline.mode),
         logger_listens: resolved.settings(Role::Logger).wait.strategy != WaitStrategy::Poll,
     };
+    let info = RunInfo::of(&resolved, resolved.simulated_plant());
+    let run_info = match run_info::RunInfoBoard::publish(&node, &place.prefix, info) {
+        Ok(board) => board,
+        Err(e) => return Err(place.abandon(&mut processes, e, "publishing the run's information")),
+    };
     let interrupted = || node.wait(Duration::ZERO).is_err();
     if let Err(e) = handshake::handshake(&node, &ports, &mut processes, startup, &interrupted) {
         return Err(place.abandon(&mut processes, e, "starting the pipeline"));
@@ -190,6 +197,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
     let (ending, exits, restarts) = watch::watch(
         &node,
         &place.prefix,
+        &run_info,
         &mut processes,
         steps,
         options.progress,

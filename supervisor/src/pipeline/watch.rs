@@ -177,6 +177,7 @@ fn show(bar: &ProgressBar, s: &PlantStatus) {
 pub fn watch(
     node: &iceoryx2::node::Node<Ipc>,
     prefix: &str,
+    run_info: &super::run_info::RunInfoBoard,
     processes: &mut [Process],
     steps: u64,
     show_progress: bool,
@@ -212,6 +213,7 @@ pub fn watch(
             interrupted = true;
             w.ending.get_or_insert(Ending::Interrupted);
         }
+        run_info.refresh();
         w.reap();
         w.restart_due();
         while let Ok(Some(s)) = status.try_receive() {
