@@ -7,7 +7,6 @@ use anyhow::Context;
 use iceoryx2::port::listener::Listener;
 
 use nbeam_shared::clock::{monotonic_ns, until};
-use nbeam_shared::config::ClockMode;
 use nbeam_shared::ipc::{self, control, topic, Delivery, Inlet, Ipc, Outlet, Wake};
 use nbeam_shared::samples::{Command, Measurement, PlantStatus, PlantTruth, FLAG_END};
 
@@ -37,10 +36,9 @@ impl Ports {
     pub fn open(
         node: &iceoryx2::node::Node<Ipc>,
         prefix: &str,
-        mode: ClockMode,
+        delivery: Delivery,
         with_truth: bool,
     ) -> anyhow::Result<Ports> {
-        let delivery = Delivery::for_mode(mode);
         let (_, control_service) = ipc::open_event(node, prefix, topic::CONTROL)?;
         let truths = if with_truth {
             Some(Outlet::open(node, prefix, topic::TRUTH, delivery)?)

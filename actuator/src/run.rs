@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::Context;
 
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::ipc::{self, Wake};
+use nbeam_shared::ipc::{self, Delivery, Wake};
 use nbeam_shared::node::{self, NodeArgs, Percentiles, ProcessReport};
 use nbeam_shared::samples::{measurement_flags, plant_flags, Command, PlantStatus, RunInfo};
 use nbeam_shared::{Role, Scenario};
@@ -37,8 +37,12 @@ pub fn run_with<H: Hardware + ?Sized>(
 ) -> anyhow::Result<()> {
     let started = monotonic_ns();
     let node = ipc::node(ROLE)?;
-    let ports = Ports::open(&node, &args.prefix, scenario.pipeline.mode, hw.has_truth())?;
     let settings = scenario.settings(ROLE);
+    // A reader that stops taking samples is named before the stages
+    // downstream time out waiting for what it holds back.
+    let stall_limit = Duration::from_secs_f64(settings.input_timeout_s / 2.0);
+    let delivery = Delivery::for_mode_within(scenario.pipeline.mode, stall_limit);
+    let ports = Ports::open(&node, &args.prefix, delivery, hw.has_truth())?;
     let mut report = ActuatorReport {
         process: ProcessReport::new(ROLE),
         hardware: hw.name().to_string(),

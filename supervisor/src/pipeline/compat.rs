@@ -89,16 +89,12 @@ fn offered(name: &str) -> Option<Layout> {
 }
 
 /// The last non-empty line of a process log, the usual place of its reason.
-fn last_line(log: &std::path::Path) -> String {
-    std::fs::read_to_string(log)
-        .ok()
-        .and_then(|text| {
-            text.lines()
-                .rev()
-                .find(|l| !l.trim().is_empty())
-                .map(str::to_string)
-        })
-        .unwrap_or_else(|| "(nothing)".to_string())
+pub(crate) fn last_line(log: &std::path::Path) -> Option<String> {
+    let text = std::fs::read_to_string(log).ok()?;
+    text.lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .map(str::to_string)
 }
 
 fn check<T: ZeroCopySend + Debug>(name: &str, role: &'static str) -> Result<bool, CompatError> {
@@ -136,7 +132,7 @@ pub fn check_plant(
                 role,
                 status: status.to_string(),
                 log: plant.log.display().to_string(),
-                last_line: last_line(&plant.log),
+                last_line: last_line(&plant.log).unwrap_or_else(|| "(nothing)".to_string()),
             });
         }
         if started.elapsed() >= timeout {

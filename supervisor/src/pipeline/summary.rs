@@ -57,7 +57,7 @@ pub fn build(scenario: &Scenario, facts: RunFacts<'_>, watched: Watched<'_>) -> 
     let plant: Option<PlantReport> = read_report(run_dir, Role::Plant);
     let pipeline = pipeline_stats(run_dir, logger.as_ref(), plant.as_ref());
     let (processes, cpu_total) = processes(run_dir, watched.exits);
-    let ending = exact_ending(watched.ending, &pipeline);
+    let ending = with_cause(exact_ending(watched.ending, &pipeline), run_dir);
     let summary = RunSummary {
         scenario: scenario.name.clone(),
         mode: scenario.pipeline.mode.as_str().to_string(),
@@ -94,6 +94,23 @@ pub fn build(scenario: &Scenario, facts: RunFacts<'_>, watched: Watched<'_>) -> 
 /// first period the log lacks (a stage that died never gave its output for
 /// it). Without the logger's report the plant's last status stands (it
 /// reports ten times a second).
+/// A process that failed by itself said why as its last word: the ending
+/// carries it, so the summary names the real cause (a killed process has
+/// no last word of its own).
+fn with_cause(ending: Ending, run_dir: &std::path::Path) -> Ending {
+    match ending {
+        Ending::ProcessFailed { role, how, tick } if how.starts_with("exit status") => {
+            let log = run_dir.join(format!("{role}.log"));
+            let how = match super::compat::last_line(&log) {
+                Some(line) => format!("{how}: {line}"),
+                None => how,
+            };
+            Ending::ProcessFailed { role, how, tick }
+        }
+        other => other,
+    }
+}
+
 fn exact_ending(ending: &Ending, p: &PipelineStats) -> Ending {
     match ending {
         Ending::ProcessFailed { role, how, tick } if p.incomplete_periods.is_some() => {
