@@ -205,7 +205,9 @@ pub unsafe extern "C" fn nbeam_actuator_run(
             }
         };
         match unsafe { CHardware::new(hw, ctx) } {
-            Ok(hardware) => crate::exit_status(crate::run_process(&cli.args, move |_| Ok(hardware))),
+            Ok(hardware) => {
+                crate::exit_status(crate::run_process(&cli.args, move |_| Ok(hardware)))
+            }
             Err(e) => {
                 eprintln!("{}: {e}", crate::ROLE);
                 Exit::Config
@@ -213,4 +215,79 @@ pub unsafe extern "C" fn nbeam_actuator_run(
         }
     }));
     c_int::from(outcome.unwrap_or(Exit::Failure).code())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::{offset_of, size_of};
+    use nbeam_shared::abi::c::{HARDWARE_LAYOUT, READING_LAYOUT};
+
+    #[test]
+    fn the_callback_structs_are_laid_out_as_the_header_says() {
+        let reading = [
+            ("y", offset_of!(NbeamReading, y)),
+            ("x_measured", offset_of!(NbeamReading, x_measured)),
+        ];
+        assert_eq!(size_of::<NbeamReading>(), READING_LAYOUT.size);
+        assert_eq!(&reading[..], READING_LAYOUT.fields);
+        let hardware = [
+            ("abi_version", offset_of!(NbeamHardware, abi_version)),
+            ("_reserved", offset_of!(NbeamHardware, _reserved)),
+            ("name", offset_of!(NbeamHardware, name)),
+            ("start", offset_of!(NbeamHardware, start)),
+            ("read", offset_of!(NbeamHardware, read)),
+            ("write", offset_of!(NbeamHardware, write)),
+            ("safe", offset_of!(NbeamHardware, safe)),
+            ("stop", offset_of!(NbeamHardware, stop)),
+        ];
+        assert_eq!(size_of::<NbeamHardware>(), HARDWARE_LAYOUT.size);
+        assert_eq!(&hardware[..], HARDWARE_LAYOUT.fields);
+    }
+
+    unsafe extern "C" fn read_nothing(
+        _: *mut c_void,
+        _: u64,
+        _: f64,
+        _: *mut NbeamReading,
+    ) -> c_int {
+        0
+    }
+
+    fn table() -> NbeamHardware {
+        NbeamHardware {
+            abi_version: ABI_VERSION,
+            _reserved: 0,
+            name: c"test rig".as_ptr(),
+            start: None,
+            read: Some(read_nothing),
+            write: None,
+            safe: None,
+            stop: None,
+        }
+    }
+
+    #[test]
+    fn a_table_without_a_required_callback_or_of_another_version_is_refused() {
+        let err = |t: *const NbeamHardware| {
+            // SAFETY: `t` is NULL or a table on this stack frame.
+            unsafe { CHardware::new(t, core::ptr::null_mut()) }.err()
+        };
+        assert_eq!(err(core::ptr::null()), Some(HardwareTableError::Null));
+        let no_write = table();
+        assert_eq!(
+            err(&no_write),
+            Some(HardwareTableError::Missing {
+                name: "test rig".into(),
+                callback: "write"
+            })
+        );
+        let old = NbeamHardware {
+            abi_version: 1,
+            ..table()
+        };
+        assert_eq!(err(&old), Some(HardwareTableError::Version { found: 1 }));
+        let message = HardwareTableError::Version { found: 1 }.to_string();
+        assert!(message.contains("rebuild the driver"), "{message}");
+    }
 }

@@ -154,7 +154,10 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
                     fault: None,
                 }
             }
-            Ok(r) => format!("read gave a non-finite value (y = {}, x = {:?})", r.y, r.x_measured),
+            Ok(r) => format!(
+                "read gave a non-finite value (y = {}, x = {:?})",
+                r.y, r.x_measured
+            ),
             Err(e) => format!("read failed: {e}"),
         };
         self.report.read_faults += 1;
@@ -175,7 +178,12 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
             y: s.reading.y,
             x_measured: s.reading.x_measured,
             u_applied_prev: self.u_prev,
-            flags: flags | if s.fault.is_some() { measurement_flags::READ_FAULT } else { 0 },
+            flags: flags
+                | if s.fault.is_some() {
+                    measurement_flags::READ_FAULT
+                } else {
+                    0
+                },
         }
     }
 

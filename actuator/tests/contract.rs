@@ -99,12 +99,20 @@ fn answer_k(k: u64) -> Answer {
 
 /// The applied command of each period, as measurement `k + 1` reports it.
 fn applied_per_period(run: &Run) -> Vec<f64> {
-    run.measurements.iter().skip(1).map(|m| m.u_applied).collect()
+    run.measurements
+        .iter()
+        .skip(1)
+        .map(|m| m.u_applied)
+        .collect()
 }
 
 fn ended_cleanly(run: &Run, report: &ActuatorReport) {
     let last = run.measurements.last().expect("an end marker");
-    assert_ne!(last.flags & FLAG_END, 0, "the last measurement is the end marker");
+    assert_ne!(
+        last.flags & FLAG_END,
+        0,
+        "the last measurement is the end marker"
+    );
     assert_eq!(report.hardware, "fake rig");
 }
 
@@ -169,7 +177,10 @@ fn the_stop_request_ends_the_run_with_the_end_marker_and_the_report() {
     assert_eq!(report.process.ended_by, "stopped");
     assert!(report.ticks < 1000, "stopped after {} ticks", report.ticks);
     let end = run.measurements.last().expect("end");
-    assert_eq!(end.seq, report.ticks, "the end marker's seq is the first period not run");
+    assert_eq!(
+        end.seq, report.ticks,
+        "the end marker's seq is the first period not run"
+    );
     assert_eq!(fake.calls().stops, 1);
 }
 
@@ -186,13 +197,21 @@ fn a_failing_read_is_published_as_a_fault_and_answered_with_the_safe_command() {
     ended_cleanly(&run, &report);
     for k in [3, 6] {
         let m = run.measurements[k];
-        assert_ne!(m.flags & measurement_flags::READ_FAULT, 0, "measurement {k}");
+        assert_ne!(
+            m.flags & measurement_flags::READ_FAULT,
+            0,
+            "measurement {k}"
+        );
         assert!(m.y.is_nan() && m.x_measured.iter().all(|v| v.is_nan()));
     }
     let applied = applied_per_period(&run);
     assert_eq!((applied[3], applied[6]), (SAFE, SAFE));
     assert_eq!(report.read_faults, 2);
-    assert!(report.last_fault.contains("period 6"), "{}", report.last_fault);
+    assert!(
+        report.last_fault.contains("period 6"),
+        "{}",
+        report.last_fault
+    );
 }
 
 #[test]
@@ -206,11 +225,18 @@ fn persistent_faults_fail_the_run_naming_the_hardware() {
     let err = result.expect_err("the run fails").to_string();
     assert!(err.contains("hardware fake rig"), "{err}");
     assert!(err.contains("3 faulty periods in a row"), "{err}");
-    assert!(err.contains("period 6: read failed: sensor unplugged"), "{err}");
+    assert!(
+        err.contains("period 6: read failed: sensor unplugged"),
+        "{err}"
+    );
     let report = run.report();
     ended_cleanly(&run, &report);
     assert_eq!(report.ticks, 7, "periods 0..=6 ran");
-    assert_eq!(fake.calls().stops, 1, "the hardware is stopped on failure too");
+    assert_eq!(
+        fake.calls().stops,
+        1,
+        "the hardware is stopped on failure too"
+    );
 }
 
 #[test]
@@ -237,7 +263,10 @@ fn sigterm_ends_the_run_with_the_end_marker_and_the_report() {
         std::process::exit(code);
     }
     let (run, status) = peer::run_child_and_terminate("sigterm");
-    assert!(status.success(), "the actuator exits 0 on SIGTERM: {status:?}");
+    assert!(
+        status.success(),
+        "the actuator exits 0 on SIGTERM: {status:?}"
+    );
     let report = run.report();
     ended_cleanly(&run, &report);
     assert_eq!(report.process.ended_by, "terminated");

@@ -3,28 +3,35 @@
 //! Rust's shortest round-trip formatting, so reading a value back gives the
 //! same bits.
 
+use std::borrow::Cow;
+use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
+use nbeam_shared::abi::SampleDesc;
 use nbeam_shared::record::StepRecord;
 
-use crate::mcap_log::{CommandMsg, EstimateMsg, MeasurementMsg, TruthMsg};
+use crate::fields::{self, Element};
+use crate::mcap_log::Channel;
 
 pub const HEADER: &str = "seq,t,x1,x2,d,y,x1_hat,x2_hat,k1_hat,u_c,u,d_hat,s,s2";
 
 /// A value with a CSV file of its own, one row each: a control period's
-/// record or a topic's message (what the logger writes and the report's
+/// record or a topic's sample (what the logger writes and the report's
 /// export writes again).
 pub trait CsvRow {
-    /// The file's first line, the names of the row's fields.
-    const HEADER: &'static str;
-    /// The row under [`HEADER`](CsvRow::HEADER), with its line end.
+    /// The file's first line, the names of the row's columns.
+    fn header() -> Cow<'static, str>;
+    /// The row under [`header`](CsvRow::header), with its line end.
     fn write_row(&self, out: &mut impl Write) -> io::Result<()>;
 }
 
 impl CsvRow for StepRecord {
-    const HEADER: &'static str = HEADER;
+    fn header() -> Cow<'static, str> {
+        HEADER.into()
+    }
+
     fn write_row(&self, out: &mut impl Write) -> io::Result<()> {
         write!(out, "{}", self.seq)?;
         for v in self.digest_fields() {
@@ -34,51 +41,49 @@ impl CsvRow for StepRecord {
     }
 }
 
-impl CsvRow for MeasurementMsg {
-    const HEADER: &'static str = "seq,t,stamp_ns,y,x1_measured,x2_measured,u_applied,flags";
-    fn write_row(&self, out: &mut impl Write) -> io::Result<()> {
-        let (m, [x1, x2]) = (self, self.x_measured);
-        writeln!(
-            out,
-            "{},{:?},{},{:?},{:?},{:?},{:?},{}",
-            m.seq, m.t.0, m.stamp_ns, m.y.0, x1.0, x2.0, m.u_applied.0, m.flags
-        )
+/// Write the CSV row of the sample `bytes` that `desc` describes, with its
+/// line end: one column per element of each value field, in the order of
+/// [`SampleDesc::csv_header`].
+pub fn write_sample_row(desc: &SampleDesc, bytes: &[u8], out: &mut impl Write) -> io::Result<()> {
+    writeln!(out, "{}", SampleRow { desc, bytes })
+}
+
+/// A sample's row, formatted in one pass: one `write!` per row, as a
+/// hand-written row has, rather than one per column (the logger writes a
+/// row per sample).
+struct SampleRow<'a> {
+    desc: &'a SampleDesc,
+    bytes: &'a [u8],
+}
+
+impl fmt::Display for SampleRow<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let mut first = true;
+        for field in self.desc.value_fields() {
+            for e in fields::elements(field, self.bytes) {
+                if !first {
+                    f.write_str(",")?;
+                }
+                first = false;
+                match e {
+                    Element::Integer(n) => fmt::Display::fmt(&n, f)?,
+                    // Debug is the shortest text that reads back to the same bits.
+                    Element::Float(x) => fmt::Debug::fmt(&x, f)?,
+                }
+            }
+        }
+        Ok(())
     }
 }
 
-impl CsvRow for TruthMsg {
-    const HEADER: &'static str = "seq,t,stamp_ns,x1,x2,d,u_applied,flags";
-    fn write_row(&self, out: &mut impl Write) -> io::Result<()> {
-        let (t, [x1, x2]) = (self, self.x);
-        writeln!(
-            out,
-            "{},{:?},{},{:?},{:?},{:?},{:?},{}",
-            t.seq, t.t.0, t.stamp_ns, x1.0, x2.0, t.d.0, t.u_applied.0, t.flags
-        )
+/// A topic's samples, with the columns of their description.
+impl<T: Channel> CsvRow for T {
+    fn header() -> Cow<'static, str> {
+        T::DESC.csv_header().into()
     }
-}
 
-impl CsvRow for EstimateMsg {
-    const HEADER: &'static str = "seq,stamp_ns,x1_hat,x2_hat,k1_hat,p11,p22,p33,flags";
     fn write_row(&self, out: &mut impl Write) -> io::Result<()> {
-        let (e, [x1, x2], [p11, p22, p33]) = (self, self.x_hat, self.p_diag);
-        writeln!(
-            out,
-            "{},{},{:?},{:?},{:?},{:?},{:?},{:?},{}",
-            e.seq, e.stamp_ns, x1.0, x2.0, e.k1_hat.0, p11.0, p22.0, p33.0, e.flags
-        )
-    }
-}
-
-impl CsvRow for CommandMsg {
-    const HEADER: &'static str = "seq,stamp_ns,u,d_hat,s,s2,flags";
-    fn write_row(&self, out: &mut impl Write) -> io::Result<()> {
-        let c = self;
-        writeln!(
-            out,
-            "{},{},{:?},{:?},{:?},{:?},{}",
-            c.seq, c.stamp_ns, c.u.0, c.d_hat.0, c.s.0, c.s2.0, c.flags
-        )
+        write_sample_row(&T::DESC, self.as_bytes(), out)
     }
 }
 
@@ -92,6 +97,11 @@ impl CsvFile {
         let mut out = BufWriter::new(File::create(path)?);
         writeln!(out, "{header}")?;
         Ok(CsvFile { out })
+    }
+
+    /// A file of rows of type `T`, under their header.
+    pub fn for_rows<T: CsvRow>(path: &Path) -> io::Result<CsvFile> {
+        CsvFile::create(path, &T::header())
     }
 
     pub fn write(&mut self, row: &impl CsvRow) -> io::Result<()> {
@@ -135,24 +145,49 @@ impl RecordWriter {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::mcap_log::Real;
+    use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 
-    fn row(message: &impl CsvRow) -> String {
+    use super::*;
+
+    fn row(r: &impl CsvRow) -> String {
         let mut out = Vec::new();
-        message.write_row(&mut out).expect("write to memory");
+        r.write_row(&mut out).expect("write to memory");
         String::from_utf8(out).expect("utf-8")
     }
 
+    #[test]
+    fn topic_headers_are_the_columns_readers_depend_on() {
+        let headers = [
+            (
+                Measurement::header(),
+                "seq,t,stamp_ns,y,x1_measured,x2_measured,u_applied,flags",
+            ),
+            (
+                PlantTruth::header(),
+                "seq,t,stamp_ns,x1,x2,d,u_applied,flags",
+            ),
+            (
+                Estimate::header(),
+                "seq,stamp_ns,x1_hat,x2_hat,k1_hat,p11,p22,p33,flags",
+            ),
+            (Command::header(), "seq,stamp_ns,u,d_hat,s,s2,flags"),
+            (StepRecord::header(), HEADER),
+        ];
+        for (got, want) in headers {
+            assert_eq!(got, want);
+        }
+    }
+
     /// Column `i`'s value in the rows below: `i` for integers, `i + 0.5` for
-    /// floats, so a column moved, dropped or written as the other kind shows.
-    fn real(i: u32) -> Real {
-        Real(f64::from(i) + 0.5)
+    /// floats, so a column moved, dropped or written as the other kind shows;
+    /// the padding is 99, which no row may show.
+    fn real(i: u32) -> f64 {
+        f64::from(i) + 0.5
     }
 
     #[test]
-    fn each_topic_writes_its_fields_in_header_order() {
-        let m = MeasurementMsg {
+    fn each_topic_writes_its_value_fields_in_header_order() {
+        let m = Measurement {
             seq: 1,
             t: real(2),
             stamp_ns: 3,
@@ -160,8 +195,9 @@ mod tests {
             x_measured: [real(5), real(6)],
             u_applied: real(7),
             flags: 8,
+            _pad: 99,
         };
-        let t = TruthMsg {
+        let t = PlantTruth {
             seq: 1,
             t: real(2),
             stamp_ns: 3,
@@ -169,16 +205,18 @@ mod tests {
             d: real(6),
             u_applied: real(7),
             flags: 8,
+            _pad: 99,
         };
-        let e = EstimateMsg {
+        let e = Estimate {
             seq: 1,
             stamp_ns: 2,
             x_hat: [real(3), real(4)],
             k1_hat: real(5),
             p_diag: [real(6), real(7), real(8)],
             flags: 9,
+            _pad: 99,
         };
-        let c = CommandMsg {
+        let c = Command {
             seq: 1,
             stamp_ns: 2,
             u: real(3),
@@ -186,20 +224,21 @@ mod tests {
             s: real(5),
             s2: real(6),
             flags: 7,
+            _pad: 99,
         };
         let rows = [
             (
-                MeasurementMsg::HEADER,
+                Measurement::header(),
                 row(&m),
                 "1,2.5,3,4.5,5.5,6.5,7.5,8\n",
             ),
-            (TruthMsg::HEADER, row(&t), "1,2.5,3,4.5,5.5,6.5,7.5,8\n"),
+            (PlantTruth::header(), row(&t), "1,2.5,3,4.5,5.5,6.5,7.5,8\n"),
             (
-                EstimateMsg::HEADER,
+                Estimate::header(),
                 row(&e),
                 "1,2,3.5,4.5,5.5,6.5,7.5,8.5,9\n",
             ),
-            (CommandMsg::HEADER, row(&c), "1,2,3.5,4.5,5.5,6.5,7\n"),
+            (Command::header(), row(&c), "1,2,3.5,4.5,5.5,6.5,7\n"),
         ];
         for (header, row, want) in rows {
             assert_eq!(row, want, "{header}");
@@ -209,14 +248,15 @@ mod tests {
 
     #[test]
     fn floats_are_written_to_round_trip() {
-        let c = CommandMsg {
+        let c = Command {
             seq: 7,
             stamp_ns: 9,
-            u: Real(0.1 + 0.2),
-            d_hat: Real(f64::NAN),
-            s: Real(-0.0),
-            s2: Real(1e-300),
+            u: 0.1 + 0.2,
+            d_hat: f64::NAN,
+            s: -0.0,
+            s2: 1e-300,
             flags: 1,
+            _pad: 0,
         };
         assert_eq!(row(&c), "7,9,0.30000000000000004,NaN,-0.0,1e-300,1\n");
     }

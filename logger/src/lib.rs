@@ -4,6 +4,7 @@
 //! records, so both report the same numbers.
 
 pub mod csv;
+mod fields;
 pub mod mcap_log;
 pub mod metrics;
 pub mod process;

@@ -30,6 +30,11 @@ pub enum ReportError {
     Plot { path: PathBuf, message: String },
     #[error("{path}: {message}")]
     Mcap { path: PathBuf, message: String },
+    #[error("{path}: {source} (not the JSON this build writes)")]
+    Decode {
+        path: PathBuf,
+        source: nbeam_logger::mcap_log::DecodeError,
+    },
     #[error("{dir} is not a run directory: {missing} is missing ({hint})")]
     NotARun {
         dir: PathBuf,

@@ -20,6 +20,10 @@ use iceoryx2::service::builder::publish_subscribe::{
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use iceoryx2::waitset::WaitSetRunResult;
 
+mod stall;
+
+use stall::StallWatch;
+
 /// The inter-process service type of every port.
 pub type Ipc = ipc::Service;
 
@@ -52,6 +56,12 @@ pub mod limits {
     pub const MAX_NODES: usize = 16;
 }
 
+/// How long a lossless publisher waits on a full subscriber buffer when its
+/// caller has no input timeout to derive a limit from: half the default
+/// `pipeline.input_timeout` (5 s), so the stalled reader is named before a
+/// downstream stage gives up on its input.
+pub const DEFAULT_STALL_LIMIT: Duration = Duration::from_millis(2500);
+
 /// Delivery semantics of a topic's samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Delivery {
@@ -59,16 +69,31 @@ pub enum Delivery {
     /// waits (real time; losses show as gaps in `seq`).
     Overwrite,
     /// A full subscriber buffer makes the publisher wait: nothing is lost
-    /// (lockstep, where no deadline exists).
-    Lossless,
+    /// (lockstep, where no deadline exists). A buffer that stays full for
+    /// `stall_limit` fails the send with [`IpcErrorKind::ReaderStalled`],
+    /// naming the reader. Only a publisher uses the limit; subscribers and
+    /// the service ignore it.
+    Lossless { stall_limit: Duration },
 }
 
 impl Delivery {
+    /// The delivery of a clock mode, with [`DEFAULT_STALL_LIMIT`].
     pub fn for_mode(mode: crate::config::ClockMode) -> Delivery {
+        Delivery::for_mode_within(mode, DEFAULT_STALL_LIMIT)
+    }
+
+    /// The delivery of a clock mode; in lockstep a reader whose buffer stays
+    /// full for `stall_limit` fails the send.
+    pub fn for_mode_within(mode: crate::config::ClockMode, stall_limit: Duration) -> Delivery {
         match mode {
             crate::config::ClockMode::Realtime => Delivery::Overwrite,
-            crate::config::ClockMode::Lockstep => Delivery::Lossless,
+            crate::config::ClockMode::Lockstep => Delivery::Lossless { stall_limit },
         }
+    }
+
+    /// Whether a full buffer drops its oldest sample (iceoryx2's safe overflow).
+    pub fn overwrites(self) -> bool {
+        self == Delivery::Overwrite
     }
 }
 
@@ -79,6 +104,9 @@ pub enum IpcErrorKind {
     IncompatibleTypes,
     /// The two sides disagree on overflow (the delivery of the clock mode).
     IncompatibleOverflow,
+    /// A lossless send gave up on a subscriber whose buffer stayed full
+    /// past the stall limit: that reader stopped taking samples.
+    ReaderStalled,
     Other,
 }
 
@@ -204,7 +232,7 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .max_subscribers(limits::MAX_SUBSCRIBERS)
         .subscriber_max_buffer_size(limits::SUBSCRIBER_BUFFER)
         .history_size(0)
-        .enable_safe_overflow(delivery == Delivery::Overwrite)
+        .enable_safe_overflow(delivery.overwrites())
         .max_nodes(limits::MAX_NODES)
         .open_or_create()
         .map_err(|e| IpcError::opening(&text, e))?;
@@ -234,7 +262,9 @@ pub struct Outlet<T: Debug + ZeroCopySend + 'static> {
     name: String,
     publisher: Publisher<Ipc, T, ()>,
     notifier: Notifier<Ipc>,
-    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
+    /// Lossless only: what gave up on a stalled reader.
+    stall: Option<StallWatch>,
+    service: publish_subscribe::PortFactory<Ipc, T, ()>,
     _event: event::PortFactory<Ipc>,
 }
 
@@ -247,12 +277,21 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
     ) -> Result<Outlet<T>, IpcError> {
         let (name, service) = open_topic::<T>(node, prefix, topic, delivery)?;
         let (_, event) = open_event(node, prefix, topic)?;
-        let publisher = service
-            .publisher_builder()
-            .backpressure_strategy(match delivery {
-                Delivery::Overwrite => BackpressureStrategy::DiscardData,
-                Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
-            })
+        let builder = service.publisher_builder();
+        let (builder, stall) = match delivery {
+            Delivery::Overwrite => (
+                builder.backpressure_strategy(BackpressureStrategy::DiscardData),
+                None,
+            ),
+            Delivery::Lossless { stall_limit } => {
+                let watch = StallWatch::new(stall_limit);
+                let builder = builder
+                    .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                    .set_backpressure_handler(watch.handler());
+                (builder, Some(watch))
+            }
+        };
+        let publisher = builder
             .create()
             .map_err(|e| IpcError::new(&name, "create publisher", e))?;
         let notifier = event
@@ -263,27 +302,41 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outlet<T> {
             name,
             publisher,
             notifier,
-            _service: service,
+            stall,
+            service,
             _event: event,
         })
     }
 
     /// Publish one sample (written in place into shared memory) and wake the
-    /// receivers.
+    /// receivers. Lossless: waits while a subscriber's buffer is full, and
+    /// fails with [`IpcErrorKind::ReaderStalled`] once it has stayed full for
+    /// the stall limit (the other subscribers still get the sample).
     #[inline]
     pub fn send(&self, value: T) -> Result<(), IpcError> {
         let sample = self
             .publisher
             .loan_uninit()
             .map_err(|e| IpcError::new(&self.name, "loan sample", e))?;
-        sample
-            .write_payload(value)
-            .send()
-            .map_err(|e| IpcError::new(&self.name, "send sample", e))?;
+        if let Err(e) = sample.write_payload(value).send() {
+            return Err(self.send_failed(e));
+        }
         self.notifier
             .notify()
             .map_err(|e| IpcError::new(&self.name, "notify", e))?;
         Ok(())
+    }
+
+    #[cold]
+    fn send_failed(&self, e: impl Debug) -> IpcError {
+        match self
+            .stall
+            .as_ref()
+            .and_then(|w| w.take().map(|s| (s, w.limit())))
+        {
+            Some((stall, limit)) => stall::reader_stalled(&self.name, &self.service, stall, limit),
+            None => IpcError::new(&self.name, "send sample", e),
+        }
     }
 
     pub fn name(&self) -> &str {
@@ -492,68 +545,4 @@ pub fn attach<'w, 'a>(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::samples::{Command, Measurement};
-
-    fn prefix(tag: &str) -> String {
-        format!("nbeam-test/{tag}/{}", std::process::id())
-    }
-
-    #[test]
-    fn a_slow_subscriber_keeps_a_full_buffer_of_samples_in_order() {
-        quiet_logging();
-        let node = node("ipc-test").expect("node");
-        let p = prefix("buffer");
-        let d = Delivery::Overwrite;
-        let inlet = Inlet::<Measurement>::open(&node, &p, topic::MEASUREMENT, d).expect("inlet");
-        let outlet = Outlet::<Measurement>::open(&node, &p, topic::MEASUREMENT, d).expect("outlet");
-        let n = limits::SUBSCRIBER_BUFFER as u64;
-        for seq in 0..n {
-            outlet
-                .send(Measurement {
-                    seq,
-                    ..Measurement::default()
-                })
-                .expect("send");
-        }
-        let mut got = Vec::new();
-        while let Some(m) = inlet.try_receive().expect("receive") {
-            got.push(m.seq);
-        }
-        assert_eq!(got, (0..n).collect::<Vec<_>>());
-    }
-
-    /// The kind is what a caller branches on: a peer built with other
-    /// sample types is a different fault from a broken transport.
-    #[test]
-    fn a_second_payload_type_on_one_service_is_incompatible_types() {
-        quiet_logging();
-        let node = node("ipc-types-test").expect("node");
-        let p = prefix("types");
-        let d = Delivery::Overwrite;
-        let _measurements = open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, d)
-            .expect("the first payload type creates the service");
-        let Err(e) = open_topic::<Command>(&node, &p, topic::MEASUREMENT, d) else {
-            panic!("a second payload type opened the service");
-        };
-        assert_eq!(e.kind, IpcErrorKind::IncompatibleTypes, "{e}");
-        assert_eq!(e.service, service_name_of(&p, topic::MEASUREMENT));
-    }
-
-    /// Likewise a peer in the other clock mode.
-    #[test]
-    fn a_second_delivery_on_one_service_is_incompatible_overflow() {
-        quiet_logging();
-        let node = node("ipc-overflow-test").expect("node");
-        let p = prefix("overflow");
-        let _overwrite =
-            open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, Delivery::Overwrite)
-                .expect("the first delivery creates the service");
-        let Err(e) = open_topic::<Measurement>(&node, &p, topic::MEASUREMENT, Delivery::Lossless)
-        else {
-            panic!("a second delivery opened the service");
-        };
-        assert_eq!(e.kind, IpcErrorKind::IncompatibleOverflow, "{e}");
-    }
-}
+mod tests;

@@ -496,31 +496,67 @@ mod tests {
             for f in desc.value_fields() {
                 assert!(!f.meaning().is_empty(), "{}.{}", desc.type_name, f.name);
                 if f.kind.len > 0 {
-                    assert_eq!(f.column_names().len(), f.kind.len, "{}.{}", desc.type_name, f.name);
+                    assert_eq!(
+                        f.column_names().len(),
+                        f.kind.len,
+                        "{}.{}",
+                        desc.type_name,
+                        f.name
+                    );
                 }
             }
             let bits: Vec<u32> = desc.flags.iter().map(|b| b.bit).collect();
             let mut sorted = bits.clone();
             sorted.sort_unstable();
             sorted.dedup();
-            assert_eq!(bits, sorted, "{}: flag bits ascending and distinct", desc.type_name);
+            assert_eq!(
+                bits, sorted,
+                "{}: flag bits ascending and distinct",
+                desc.type_name
+            );
         }
     }
 
     #[test]
     fn flag_constants_equal_their_descriptions() {
         let bit = |d: &SampleDesc, name: &str| {
-            1u32 << d.flags.iter().find(|f| f.name == name).map(|f| f.bit).unwrap_or(99)
+            1u32 << d
+                .flags
+                .iter()
+                .find(|f| f.name == name)
+                .map(|f| f.bit)
+                .unwrap_or(99)
         };
-        assert_eq!(bit(&Measurement::DESC, "READ_FAULT"), measurement_flags::READ_FAULT);
+        assert_eq!(
+            bit(&Measurement::DESC, "READ_FAULT"),
+            measurement_flags::READ_FAULT
+        );
         assert_eq!(bit(&Measurement::DESC, "FLAG_END"), FLAG_END);
-        assert_eq!(bit(&PlantTruth::DESC, "DEADLINE_MISSED"), plant_flags::DEADLINE_MISSED);
-        assert_eq!(bit(&PlantTruth::DESC, "SAFE_COMMAND"), plant_flags::SAFE_COMMAND);
+        assert_eq!(
+            bit(&PlantTruth::DESC, "DEADLINE_MISSED"),
+            plant_flags::DEADLINE_MISSED
+        );
+        assert_eq!(
+            bit(&PlantTruth::DESC, "SAFE_COMMAND"),
+            plant_flags::SAFE_COMMAND
+        );
         assert_eq!(bit(&PlantTruth::DESC, "SATURATED"), plant_flags::SATURATED);
-        assert_eq!(bit(&PlantTruth::DESC, "NON_FINITE_REPLACED"), plant_flags::NON_FINITE_REPLACED);
-        assert_eq!(bit(&Estimate::DESC, "FLAG_INPUT_REJECTED"), FLAG_INPUT_REJECTED);
-        assert_eq!(bit(&Command::DESC, "SINGULARITY_FLOORED"), command_flags::SINGULARITY_FLOORED);
-        assert_eq!(bit(&Command::DESC, "NON_FINITE_REPLACED"), command_flags::NON_FINITE_REPLACED);
+        assert_eq!(
+            bit(&PlantTruth::DESC, "NON_FINITE_REPLACED"),
+            plant_flags::NON_FINITE_REPLACED
+        );
+        assert_eq!(
+            bit(&Estimate::DESC, "FLAG_INPUT_REJECTED"),
+            FLAG_INPUT_REJECTED
+        );
+        assert_eq!(
+            bit(&Command::DESC, "SINGULARITY_FLOORED"),
+            command_flags::SINGULARITY_FLOORED
+        );
+        assert_eq!(
+            bit(&Command::DESC, "NON_FINITE_REPLACED"),
+            command_flags::NON_FINITE_REPLACED
+        );
     }
 
     #[test]

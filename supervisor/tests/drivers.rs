@@ -37,7 +37,10 @@ fn build_c_example(out: &Path) -> PathBuf {
     let exe = out.join("beam");
     let status = Command::new("cc")
         .args(["-O2", "-std=c11", "-Wall", "-Wextra", "-Werror"])
-        .arg(format!("-I{}", workspace().join("actuator/include").display()))
+        .arg(format!(
+            "-I{}",
+            workspace().join("actuator/include").display()
+        ))
         .arg(workspace().join("examples/c_actuator/beam.c"))
         .arg(format!("-L{}", lib.display()))
         .arg("-lnbeam_actuator")
@@ -71,7 +74,10 @@ fn run(config: &Path, out: &str, mode: &str) -> Output {
         .arg("run")
         .arg(config)
         .args(["--out", out, "--mode", mode, "--json", "--no-report"])
-        .env("NBEAM_ACTUATOR_LIB", library_dir().join("libnbeam_actuator.so"))
+        .env(
+            "NBEAM_ACTUATOR_LIB",
+            library_dir().join("libnbeam_actuator.so"),
+        )
         .current_dir(workspace())
         .output()
         .expect("supervisor runs")
@@ -90,7 +96,10 @@ fn assert_closes_the_loop(config: &Path, scratch: &Scratch, hardware: &str) {
         assert_eq!(s["pipeline"]["topics"]["truth"]["received"], 0, "{mode}");
         let band = s["metrics"]["settling_band"].as_f64().expect("band");
         let x1 = s["final"]["x1"].as_f64().expect("final x1");
-        assert!(x1.abs() <= band, "{mode}: |x1| = {x1} at the end, band {band}");
+        assert!(
+            x1.abs() <= band,
+            "{mode}: |x1| = {x1} at the end, band {band}"
+        );
         let run_dir = workspace().join(s["run_dir"].as_str().expect("run dir"));
         let report = std::fs::read_to_string(run_dir.join("plant.report.json")).expect("report");
         let report: serde_json::Value = serde_json::from_str(&report).expect("report parses");
@@ -136,12 +145,14 @@ fn the_c_example_is_only_hardware() {
     // The library owns deadlines, the watchdog and the safe command; a
     // driver that had to write them would be the thing this interface is
     // there to prevent.
-    let text = std::fs::read_to_string(workspace().join("examples/c_actuator/beam.c"))
-        .expect("beam.c");
+    let text =
+        std::fs::read_to_string(workspace().join("examples/c_actuator/beam.c")).expect("beam.c");
     let lines = text.lines().count();
     assert!(lines <= 150, "beam.c has {lines} lines");
     let code = c_code(&text).to_lowercase();
-    for word in ["deadline", "watchdog", "safe", "miss", "timeout", "signal", "clock_"] {
+    for word in [
+        "deadline", "watchdog", "safe", "miss", "timeout", "signal", "clock_",
+    ] {
         assert!(!code.contains(word), "beam.c's code mentions {word:?}");
     }
 }

@@ -36,12 +36,14 @@ fn run_info(node: &Node<ipc::Service>, prefix: &str) -> RunInfo {
             .map_err(|e| format!("run_info opens with no attributes stated: {e:?}"))
     });
     let sub = svc.subscriber_builder().create().expect("subscriber");
-    wait_for(Duration::from_secs(5), Duration::from_millis(5), || {
-        match sub.receive().expect("receive") {
+    wait_for(
+        Duration::from_secs(5),
+        Duration::from_millis(5),
+        || match sub.receive().expect("receive") {
             Some(s) => Ok(*s),
             None => Err("no run information yet".to_string()),
-        }
-    })
+        },
+    )
 }
 
 /// A subscriber to `topic` opened with the attributes docs/actuator.md
@@ -110,7 +112,11 @@ fn a_process_joins_a_running_pipeline_from_the_documented_abi() {
     assert!(seen.len() >= 1000, "only {} measurements", seen.len());
     assert!(progress.is_some(), "no status sample");
     for pair in seen.windows(2) {
-        assert_eq!(pair[1].seq, pair[0].seq + 1, "a reader that keeps up misses nothing");
+        assert_eq!(
+            pair[1].seq,
+            pair[0].seq + 1,
+            "a reader that keeps up misses nothing"
+        );
     }
     for m in seen.iter().filter(|m| m.flags & FLAG_END == 0) {
         assert!(m.y.is_finite() && m.t == m.seq as f64 * info.ts, "{m:?}");
@@ -139,11 +145,25 @@ fn a_reader_that_stops_reading_is_named_at_the_exact_period_within_the_input_tim
     let stopped_at = Instant::now();
     let finished = run.finish(Duration::from_secs(60));
     let blocked_for = stopped_at.elapsed();
-    let err = finished.summary["ending"]["how"].as_str().unwrap_or("").to_string();
-    assert_eq!(finished.code, Some(EXIT_PROCESS_FAILED), "{:#}", finished.summary);
+    let err = finished.summary["ending"]["how"]
+        .as_str()
+        .unwrap_or("")
+        .to_string();
+    assert_eq!(
+        finished.code,
+        Some(EXIT_PROCESS_FAILED),
+        "{:#}",
+        finished.summary
+    );
     assert_eq!(finished.summary["ending"]["process"], "plant", "{err}");
-    assert!(err.contains(&format!("{prefix}/measurement")), "names the service: {err}");
-    assert!(err.contains("stalled-observer"), "names the reader's node: {err}");
+    assert!(
+        err.contains(&format!("{prefix}/measurement")),
+        "names the service: {err}"
+    );
+    assert!(
+        err.contains("stalled-observer"),
+        "names the reader's node: {err}"
+    );
     // Its buffer holds 4096 samples after `first`: the send of the next
     // one is the one that waited.
     let period = first + 1 + 4096;

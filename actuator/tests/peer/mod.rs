@@ -31,8 +31,8 @@ pub struct Run {
 impl Run {
     pub fn report(&self) -> ActuatorReport {
         let path = self.run_dir.join("plant.report.json");
-        let text = std::fs::read_to_string(&path)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         serde_json::from_str(&text).expect("the report parses")
     }
 }
@@ -65,10 +65,7 @@ fn place(tag: &str, mode: &str, steps: u64) -> Place {
     scenario.pipeline.safe_command = super::SAFE;
     scenario.pipeline.input_timeout = 5.0;
     scenario.pipeline.startup_timeout = 10.0;
-    let run_dir = std::env::temp_dir().join(format!(
-        "nbeam-contract-{tag}-{}",
-        std::process::id()
-    ));
+    let run_dir = std::env::temp_dir().join(format!("nbeam-contract-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&run_dir).expect("run dir");
     let args = NodeArgs {
         scenario: run_dir.join("scenario.toml"),
@@ -94,7 +91,9 @@ pub fn run<H: Hardware + Send + 'static>(
         let (args, scenario) = (args.clone(), scenario.clone());
         std::thread::spawn(move || nbeam_actuator::run_with(&args, &scenario, &mut hw))
     };
-    let measurements = play(&args.prefix, delivery, script, |seq| stop_after == Some(seq));
+    let measurements = play(&args.prefix, delivery, script, |seq| {
+        stop_after == Some(seq)
+    });
     let result = library.join().expect("the library's thread does not panic");
     let run = Run {
         measurements,
@@ -119,7 +118,10 @@ fn play(
     let outlet: Outlet<Command> =
         Outlet::open(&node, prefix, topic::COMMAND, delivery).expect("command outlet");
     let (_, control_service) = ipc::open_event(&node, prefix, topic::CONTROL).expect("control");
-    let notifier = control_service.notifier_builder().create().expect("notifier");
+    let notifier = control_service
+        .notifier_builder()
+        .create()
+        .expect("notifier");
     let notify = |id: usize| {
         notifier
             .notify_with_custom_event_id(EventId::new(id))
@@ -127,7 +129,10 @@ fn play(
     };
     let give_up = Instant::now() + Duration::from_secs(60);
     while control_service.dynamic_config().number_of_listeners() == 0 {
-        assert!(Instant::now() < give_up, "the library never listened for start");
+        assert!(
+            Instant::now() < give_up,
+            "the library never listened for start"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     notify(control::START);
@@ -163,7 +168,9 @@ pub fn child_role() -> Option<i32> {
     let Place { args, scenario } = place(&tag, "lockstep", 1_000_000);
     let args = NodeArgs {
         prefix: std::env::var("NBEAM_CONTRACT_PREFIX").expect("prefix"),
-        run_dir: std::env::var("NBEAM_CONTRACT_RUN_DIR").expect("run dir").into(),
+        run_dir: std::env::var("NBEAM_CONTRACT_RUN_DIR")
+            .expect("run dir")
+            .into(),
         ..args
     };
     let result = nbeam_actuator::run_with(&args, &scenario, &mut super::Fake::default());

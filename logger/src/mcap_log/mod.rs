@@ -3,7 +3,8 @@
 //!
 //! One channel per topic (`measurement`, `truth`, `estimate`, `command`),
 //! each with a JSON Schema (`jsonschema`) and JSON messages (`json`) holding
-//! every field of the sample except its padding. Log time and publish time
+//! every field of the sample except its padding, both made from the
+//! sample's description ([`schema`], [`codec`]). Log time and publish time
 //! are the sample's `stamp_ns` (CLOCK_MONOTONIC ns, so comparable only
 //! within one boot of one machine); the message sequence is `seq` modulo
 //! 2³². Non-finite floats are written as `null` (JSON has no NaN).
@@ -17,17 +18,19 @@
 //! (schemas, channels, chunk indexes, statistics), the footer and the
 //! closing magic.
 
-mod messages;
+pub mod codec;
 mod schema;
 mod writer;
 
+#[cfg(test)]
+mod codec_tests;
 #[cfg(test)]
 mod tests;
 
 use std::path::PathBuf;
 
-pub use messages::{Channel, CommandMsg, EstimateMsg, MeasurementMsg, Real, TruthMsg};
-pub use schema::{schema_of, TOPICS};
+pub use codec::{decode, encode, DecodeError, Problem};
+pub use schema::{schema, schema_of, Channel, CHANNELS, TOPICS};
 pub use writer::{McapLog, RunInfo};
 
 pub const FILE_NAME: &str = "run.mcap";
@@ -54,11 +57,5 @@ pub enum McapLogError {
     Io {
         path: PathBuf,
         source: std::io::Error,
-    },
-    #[error("encoding a {topic} message for {path}: {source}")]
-    Encode {
-        path: PathBuf,
-        topic: &'static str,
-        source: serde_json::Error,
     },
 }

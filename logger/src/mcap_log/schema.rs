@@ -1,166 +1,85 @@
-//! The channels' JSON Schemas (`jsonschema` encoding): one property per
-//! message field, with its unit and, for floats, that non-finite values are
-//! `null`.
+//! The file's channels and their JSON Schemas (`jsonschema` encoding), both
+//! from the sample descriptions: one channel per described topic the logger
+//! records, one schema property per value field.
 
 use serde_json::{json, Map, Value};
 
-use nbeam_shared::ipc::topic;
+use nbeam_shared::abi::{Described, FieldDesc, SampleDesc, Scalar};
+use nbeam_shared::node::Sequenced;
+use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 
-/// One property of a schema: JSON type, description with unit, array length.
-struct Prop {
-    name: &'static str,
-    ty: &'static str,
-    len: usize,
-    description: &'static str,
+/// A sample type with a channel of its own in the file.
+pub trait Channel: Described + Sequenced {
+    /// Position of the channel in [`CHANNELS`] and [`TOPICS`].
+    const INDEX: usize;
 }
 
-const fn p(name: &'static str, ty: &'static str, description: &'static str) -> Prop {
-    Prop {
-        name,
-        ty,
-        len: 0,
-        description,
+/// The position of the channel of `type_name` in [`CHANNELS`]; a type
+/// without one does not compile.
+const fn index_of(type_name: &str) -> usize {
+    let mut i = 0;
+    while i < CHANNELS.len() {
+        if str_eq(CHANNELS[i].type_name, type_name) {
+            return i;
+        }
+        i += 1;
     }
+    panic!("not a channel of the file")
 }
 
-const fn arr(name: &'static str, len: usize, description: &'static str) -> Prop {
-    Prop {
-        name,
-        ty: "number",
-        len,
-        description,
+const fn str_eq(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
     }
-}
-
-const SEQ: Prop = p("seq", "integer", "period k, from 0");
-const STAMP: Prop = p(
-    "stamp_ns",
-    "integer",
-    "CLOCK_MONOTONIC when published, ns (also the message's log and publish time)",
-);
-
-/// What the file says about a channel.
-pub(super) struct ChannelSpec {
-    pub topic: &'static str,
-    /// The iceoryx2 type name.
-    pub schema_name: &'static str,
-    pub description: &'static str,
-    props: &'static [Prop],
-}
-
-impl ChannelSpec {
-    /// The JSON Schema of the channel's messages.
-    pub fn schema(&self) -> Value {
-        json_schema(self.schema_name, self.description, self.props)
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
     }
+    true
 }
 
-/// The channels, in the order of [`TOPICS`].
-pub(super) const CHANNELS: [ChannelSpec; 4] = [
-    ChannelSpec {
-        topic: topic::MEASUREMENT,
-        schema_name: "nbeam::Measurement",
-        description: "Measurement k, published by the plant at tick k",
-        props: &[
-            SEQ,
-            p("t", "number", "plant time t_k = k Ts, s"),
-            STAMP,
-            p("y", "number", "output y = x1 + v"),
-            arr("x_measured", 2, "measured [x1, x2]"),
-            p(
-                "u_applied",
-                "number",
-                "command applied over [t_{k-1}, t_k), after the plant's limits",
-            ),
-            p("flags", "integer", "bit 31: end of run"),
-        ],
-    },
-    ChannelSpec {
-        topic: topic::TRUTH,
-        schema_name: "nbeam::PlantTruth",
-        description: "Truth at tick k (simulation only), published once command k is applied",
-        props: &[
-            SEQ,
-            p("t", "number", "plant time t_k, s"),
-            STAMP,
-            arr("x", 2, "true [x1, x2] at t_k"),
-            p("d", "number", "disturbance d(t_k)"),
-            p("u_applied", "number", "command applied over [t_k, t_{k+1})"),
-            p(
-                "flags",
-                "integer",
-                "1 deadline missed, 2 safe command, 4 saturated, 8 non-finite replaced; bit 31 end",
-            ),
-        ],
-    },
-    ChannelSpec {
-        topic: topic::ESTIMATE,
-        schema_name: "nbeam::Estimate",
-        description: "Estimate k, published by the estimator",
-        props: &[
-            SEQ,
-            STAMP,
-            arr("x_hat", 2, "estimated [x1, x2]"),
-            p("k1_hat", "number", "estimated stiffness K1"),
-            arr(
-                "p_diag",
-                3,
-                "diagonal of the covariance P (zeros for measured states)",
-            ),
-            p("flags", "integer", "bit 31: end of run"),
-        ],
-    },
-    ChannelSpec {
-        topic: topic::COMMAND,
-        schema_name: "nbeam::Command",
-        description: "Command k, published by the controller",
-        props: &[
-            SEQ,
-            STAMP,
-            p("u", "number", "requested input u_c for [t_k, t_{k+1})"),
-            p(
-                "d_hat",
-                "number",
-                "disturbance estimate d-hat (D-hat in the saturated law)",
-            ),
-            p("s", "number", "observer variable s"),
-            p("s2", "number", "sliding variable s2 (SMC: s)"),
-            p(
-                "flags",
-                "integer",
-                "1 singular term floored, 2 non-finite replaced; bit 31 end",
-            ),
-        ],
-    },
-];
-
-/// The JSON Schema of a channel's messages.
-fn json_schema(title: &str, description: &str, props: &[Prop]) -> Value {
-    let mut properties = Map::new();
-    for prop in props {
-        let number_note = " (null where not finite)";
-        let v = match (prop.len, prop.ty) {
-            (0, "integer") => {
-                json!({"type": "integer", "minimum": 0, "description": prop.description})
+/// The channels, in file order, and each type's [`Channel`] impl.
+macro_rules! channels {
+    ($($sample:ident),+) => {
+        /// The description of each channel's samples, in channel order.
+        pub const CHANNELS: [SampleDesc; [$(stringify!($sample)),+].len()] =
+            [$(<$sample as Described>::DESC),+];
+        $(
+            impl Channel for $sample {
+                const INDEX: usize = index_of(<$sample as Described>::DESC.type_name);
             }
-            (0, ty) => {
-                json!({"type": ty, "description": format!("{}{number_note}", prop.description)})
-            }
-            (n, ty) => json!({
-                "type": "array",
-                "items": {"type": ty},
-                "minItems": n,
-                "maxItems": n,
-                "description": format!("{}{number_note}", prop.description),
-            }),
-        };
-        properties.insert(prop.name.to_string(), v);
+        )+
+    };
+}
+
+channels!(Measurement, PlantTruth, Estimate, Command);
+
+/// Names of the topics, in channel order.
+pub const TOPICS: [&str; CHANNELS.len()] = {
+    let mut topics = [""; CHANNELS.len()];
+    let mut i = 0;
+    while i < CHANNELS.len() {
+        topics[i] = CHANNELS[i].topic;
+        i += 1;
     }
-    let required: Vec<Value> = props.iter().map(|p| Value::from(p.name)).collect();
+    topics
+};
+
+/// The JSON Schema of the messages of `desc`'s channel.
+pub fn schema(desc: &SampleDesc) -> Value {
+    let properties: Map<String, Value> = desc
+        .value_fields()
+        .map(|f| (f.name.to_string(), property(f)))
+        .collect();
+    let required: Vec<&str> = desc.value_fields().map(|f| f.name).collect();
     json!({
         "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": title,
-        "description": description,
+        "title": desc.type_name,
+        "description": desc.meaning(),
         "type": "object",
         "properties": properties,
         "required": required,
@@ -169,16 +88,36 @@ fn json_schema(title: &str, description: &str, props: &[Prop]) -> Value {
 
 /// The JSON Schema of `topic`'s messages, as written into the file.
 pub fn schema_of(topic: &str) -> Option<Value> {
-    CHANNELS
-        .iter()
-        .find(|c| c.topic == topic)
-        .map(ChannelSpec::schema)
+    CHANNELS.iter().find(|c| c.topic == topic).map(schema)
 }
 
-/// Names of the topics, in channel order.
-pub const TOPICS: [&str; 4] = [
-    CHANNELS[0].topic,
-    CHANNELS[1].topic,
-    CHANNELS[2].topic,
-    CHANNELS[3].topic,
-];
+/// One field's property: its JSON type, and its meaning and unit.
+fn property(f: &FieldDesc) -> Value {
+    let mut description = f.meaning();
+    if !f.unit.is_empty() {
+        description.push_str(" Unit: ");
+        description.push_str(f.unit);
+        if !f.unit.ends_with('.') {
+            description.push('.');
+        }
+    }
+    if f.kind.scalar.is_float() {
+        description.push_str(" Null where not finite.");
+    }
+    let element = element_type(f.kind.scalar);
+    let mut p = match f.kind.len {
+        0 => element,
+        n => json!({"type": "array", "items": element, "minItems": n, "maxItems": n}),
+    };
+    p["description"] = Value::from(description);
+    p
+}
+
+fn element_type(scalar: Scalar) -> Value {
+    match scalar {
+        Scalar::U32 => json!({"type": "integer", "minimum": 0, "maximum": u32::MAX}),
+        Scalar::U64 => json!({"type": "integer", "minimum": 0}),
+        // JSON has no NaN or infinity: the message holds null instead.
+        Scalar::F64 => json!({"type": ["number", "null"]}),
+    }
+}

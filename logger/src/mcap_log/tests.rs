@@ -47,56 +47,64 @@ fn log_measurements(log: &mut McapLog, periods: Range<u64>, flush_every: Option<
 }
 
 #[test]
-fn schemas_are_json_schema_objects_with_every_field() {
-    for topic in TOPICS {
-        let s = schema_of(topic).expect("known topic");
-        assert_eq!(s["type"], "object");
-        let props = s["properties"].as_object().expect("properties");
+fn schemas_have_one_property_per_value_field_with_its_type_and_unit() {
+    for desc in CHANNELS {
+        let s = schema_of(desc.topic).expect("known topic");
         assert_eq!(
-            props.len(),
-            s["required"].as_array().expect("required").len()
+            (&s["type"], &s["title"]),
+            (&"object".into(), &desc.type_name.into())
         );
-        assert!(
-            props.contains_key("seq") && props.contains_key("stamp_ns"),
-            "{topic}"
+        assert_eq!(s["description"], desc.meaning());
+        let props = s["properties"].as_object().expect("properties");
+        let names: Vec<&str> = props.keys().map(String::as_str).collect();
+        let mut fields: Vec<&str> = desc.value_fields().map(|f| f.name).collect();
+        assert_eq!(s["required"], serde_json::json!(fields), "{}", desc.topic);
+        fields.sort_unstable();
+        assert_eq!(
+            names, fields,
+            "{}: every value field, no padding",
+            desc.topic
         );
+        for f in desc.value_fields() {
+            let p = &props[f.name];
+            let text = p["description"].as_str().expect("description");
+            assert!(
+                text.contains(&f.meaning()) && text.contains(f.unit),
+                "{}: {text}",
+                f.name
+            );
+            let element = if f.kind.len == 0 {
+                p
+            } else {
+                assert_eq!(
+                    (&p["minItems"], &p["maxItems"]),
+                    (&f.kind.len.into(), &f.kind.len.into())
+                );
+                &p["items"]
+            };
+            let want = if f.kind.scalar.is_float() {
+                serde_json::json!(["number", "null"])
+            } else {
+                serde_json::json!("integer")
+            };
+            assert_eq!(element["type"], want, "{}.{}", desc.topic, f.name);
+        }
     }
     assert!(schema_of("status").is_none());
 }
 
 #[test]
 fn each_sample_type_writes_to_the_channel_of_its_topic() {
+    use nbeam_shared::abi::Described;
     use nbeam_shared::ipc::topic;
     let pairs = [
-        (Measurement::INDEX, topic::MEASUREMENT),
-        (PlantTruth::INDEX, topic::TRUTH),
-        (Estimate::INDEX, topic::ESTIMATE),
-        (Command::INDEX, topic::COMMAND),
+        (Measurement::INDEX, Measurement::DESC, topic::MEASUREMENT),
+        (PlantTruth::INDEX, PlantTruth::DESC, topic::TRUTH),
+        (Estimate::INDEX, Estimate::DESC, topic::ESTIMATE),
+        (Command::INDEX, Command::DESC, topic::COMMAND),
     ];
-    for (index, topic) in pairs {
-        assert_eq!(TOPICS[index], topic);
-    }
-}
-
-#[test]
-fn message_json_keeps_every_bit_and_writes_non_finite_as_null() {
-    let c = Command {
-        seq: 3,
-        stamp_ns: u64::MAX,
-        u: f64::NAN,
-        d_hat: 1.0 / 3.0,
-        s: -0.0,
-        s2: 1e-300,
-        flags: 2,
-        _pad: 0,
-    };
-    let text = serde_json::to_string(&CommandMsg::from(&c)).expect("encode");
-    assert!(text.contains("\"u\":null"), "{text}");
-    let back: CommandMsg = serde_json::from_str(&text).expect("decode");
-    assert!(back.u.0.is_nan());
-    assert_eq!(back.stamp_ns, u64::MAX);
-    for (got, want) in [(back.d_hat, c.d_hat), (back.s, c.s), (back.s2, c.s2)] {
-        assert_eq!(got.0.to_bits(), want.to_bits());
+    for (index, desc, topic) in pairs {
+        assert_eq!((TOPICS[index], CHANNELS[index]), (topic, desc));
     }
 }
 
@@ -123,8 +131,8 @@ fn finished_file_has_a_summary_and_every_message() {
         let msg = msg.expect("message");
         assert_eq!(msg.channel.topic, "measurement");
         assert_eq!(msg.log_time, 1_000_000 + k as u64 * 1_000);
-        let m: MeasurementMsg = serde_json::from_slice(&msg.data).expect("json");
-        assert_eq!(m, MeasurementMsg::from(&measurement(k as u64)));
+        let m: Measurement = decode(&msg.data, k as u64).expect("a measurement");
+        assert_eq!(m, measurement(k as u64));
         n += 1;
     }
     assert_eq!(n, 1000);
@@ -151,7 +159,7 @@ fn an_unfinished_file_keeps_its_flushed_chunks() {
     let mut n = 0u64;
     for msg in stream {
         let msg = msg.expect("the file ends at a chunk boundary");
-        let m: MeasurementMsg = serde_json::from_slice(&msg.data).expect("json");
+        let m: Measurement = decode(&msg.data, n).expect("a measurement");
         assert_eq!(m.seq, n);
         n += 1;
     }

@@ -9,9 +9,8 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 
-use super::messages::Channel;
-use super::schema::CHANNELS;
-use super::{McapLogError, CHUNK_SIZE, FILE_NAME, TOPICS};
+use super::schema::{schema, Channel, CHANNELS};
+use super::{codec, McapLogError, CHUNK_SIZE, FILE_NAME};
 
 /// `mcap` library string in the file header.
 const LIBRARY: &str = concat!("nbeam-logger ", env!("CARGO_PKG_VERSION"));
@@ -30,7 +29,7 @@ pub struct RunInfo {
 /// The MCAP writer of a run.
 pub struct McapLog {
     writer: Writer<File>,
-    channels: [u16; 4],
+    channels: [u16; CHANNELS.len()],
     path: PathBuf,
     buf: Vec<u8>,
 }
@@ -66,13 +65,7 @@ impl McapLog {
     /// Write `sample` as a message of its channel, timed by its `stamp_ns`.
     pub fn log<T: Channel>(&mut self, sample: &T) -> Result<(), McapLogError> {
         self.buf.clear();
-        serde_json::to_writer(&mut self.buf, &sample.message()).map_err(|source| {
-            McapLogError::Encode {
-                path: self.path.clone(),
-                topic: TOPICS[T::INDEX],
-                source,
-            }
-        })?;
+        codec::encode(sample, &mut self.buf);
         let header = MessageHeader {
             channel_id: self.channels[T::INDEX],
             // The record's sequence is 32 bits; `seq` itself is in the message.
@@ -146,12 +139,15 @@ fn write_run_info(writer: &mut Writer<File>, info: &RunInfo) -> Result<(), mcap:
     Ok(())
 }
 
-/// One schema and channel per topic; the ids in [`TOPICS`] order.
-fn add_channels(writer: &mut Writer<File>, prefix: &str) -> Result<[u16; 4], mcap::McapError> {
-    let mut ids = [0u16; 4];
+/// One schema and channel per topic; the ids in [`CHANNELS`] order.
+fn add_channels(
+    writer: &mut Writer<File>,
+    prefix: &str,
+) -> Result<[u16; CHANNELS.len()], mcap::McapError> {
+    let mut ids = [0u16; CHANNELS.len()];
     for (id, channel) in ids.iter_mut().zip(&CHANNELS) {
-        let schema = channel.schema().to_string();
-        let schema_id = writer.add_schema(channel.schema_name, "jsonschema", schema.as_bytes())?;
+        let schema = schema(channel).to_string();
+        let schema_id = writer.add_schema(channel.type_name, "jsonschema", schema.as_bytes())?;
         let meta = BTreeMap::from([(
             "iceoryx2_service".to_string(),
             format!("{prefix}/{}", channel.topic),

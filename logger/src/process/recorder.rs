@@ -17,7 +17,7 @@ use super::counts::SeqCheck;
 use super::join::Joiner;
 use super::topics::Topic;
 use super::{FinalState, LoggerReport};
-use crate::csv::{CsvFile, CsvRow, RecordWriter};
+use crate::csv::{CsvFile, RecordWriter};
 use crate::mcap_log::{Channel, McapLog, RunInfo, TOPICS};
 use crate::MetricsAccumulator;
 
@@ -58,7 +58,7 @@ pub(super) struct Recorder {
 
 fn topic_csv<T: Topic>(dir: &Path) -> anyhow::Result<CsvFile> {
     let path = dir.join(format!("{}.csv", TOPICS[T::INDEX]));
-    CsvFile::create(&path, T::Msg::HEADER).with_context(|| format!("creating {}", path.display()))
+    CsvFile::for_rows::<T>(&path).with_context(|| format!("creating {}", path.display()))
 }
 
 impl Recorder {
@@ -156,7 +156,7 @@ impl Recorder {
             check.end(sample.seq());
             return Ok(false);
         }
-        self.csv[T::INDEX].write(&sample.message())?;
+        self.csv[T::INDEX].write(&sample)?;
         self.mcap.log(&sample)?;
         if check.accept(sample.seq()) {
             if let Some(slot) = self.joiner.slot(sample.seq()) {

@@ -6,11 +6,10 @@ use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 
 use super::join::{Joiner, Slot};
 use super::FinalState;
-use crate::csv::CsvRow;
 use crate::mcap_log::Channel;
 
-/// A sample type the logger subscribes to; its message is also its CSV row.
-pub(crate) trait Topic: Channel<Msg: CsvRow> + Copy {
+/// A sample type the logger subscribes to.
+pub(crate) trait Topic: Channel {
     /// Put the sample into its period's slot.
     fn place(self, slot: &mut Slot);
 

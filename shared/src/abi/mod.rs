@@ -16,6 +16,63 @@ pub mod python;
 /// any change a foreign peer must be rebuilt for.
 pub const ABI_VERSION: u32 = 2;
 
+/// A number every peer of a run must agree on beyond the sample layouts:
+/// the control event ids and the services' limits (`ipc::control`,
+/// `ipc::limits`), emitted into the bindings as `NBEAM_<NAME>` / `<NAME>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Constant {
+    pub name: &'static str,
+    pub value: u64,
+    pub meaning: &'static str,
+}
+
+/// The constants of the services, from the values the transport uses.
+pub const SERVICE_CONSTANTS: [Constant; 8] = {
+    use crate::ipc::{control, limits};
+    [
+        Constant {
+            name: "CONTROL_START",
+            value: control::START as u64,
+            meaning: "event id on <prefix>/control: start ticking",
+        },
+        Constant {
+            name: "CONTROL_STOP",
+            value: control::STOP as u64,
+            meaning: "event id on <prefix>/control: end the run at the next tick",
+        },
+        Constant {
+            name: "SUBSCRIBER_BUFFER",
+            value: limits::SUBSCRIBER_BUFFER as u64,
+            meaning: "subscriber_max_buffer_size of every topic, and each subscriber's buffer_size",
+        },
+        Constant {
+            name: "MAX_PUBLISHERS",
+            value: limits::MAX_PUBLISHERS as u64,
+            meaning: "max_publishers of every topic",
+        },
+        Constant {
+            name: "MAX_SUBSCRIBERS",
+            value: limits::MAX_SUBSCRIBERS as u64,
+            meaning: "max_subscribers of every topic",
+        },
+        Constant {
+            name: "MAX_LISTENERS",
+            value: limits::MAX_LISTENERS as u64,
+            meaning: "max_listeners of every event service",
+        },
+        Constant {
+            name: "MAX_NOTIFIERS",
+            value: limits::MAX_NOTIFIERS as u64,
+            meaning: "max_notifiers of every event service",
+        },
+        Constant {
+            name: "MAX_NODES",
+            value: limits::MAX_NODES as u64,
+            meaning: "max_nodes of every service",
+        },
+    ]
+};
+
 /// The scalar type of a field (or of each element of an array field).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scalar {

@@ -93,11 +93,15 @@ where
     let mut report = ProcessReport::new(settings.role);
     report.apply_settings(settings);
     let node = ipc::node(settings.role.as_str())?;
-    let delivery = Delivery::for_mode(scenario.pipeline.mode);
-    let inlet = Inlet::<I>::open(&node, &args.prefix, topics.0, delivery)?;
-    let outlet = Outlet::<O>::open(&node, &args.prefix, topics.1, delivery)?;
-    let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
     let input_timeout = Duration::from_secs_f64(settings.input_timeout_s);
+    let mode = scenario.pipeline.mode;
+    let inlet = Inlet::<I>::open(&node, &args.prefix, topics.0, Delivery::for_mode(mode))?;
+    // Half the role's input timeout: a reader of this stage's output that
+    // stops taking samples is named before the next stage (by default with
+    // the same timeout) gives up on this one and blames it.
+    let output = Delivery::for_mode_within(mode, input_timeout / 2);
+    let outlet = Outlet::<O>::open(&node, &args.prefix, topics.1, output)?;
+    let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
     // In real time the producer runs on the plant's schedule: the next
     // sample follows this one by one period.
     let period_ns = (scenario.pipeline.mode == ClockMode::Realtime)

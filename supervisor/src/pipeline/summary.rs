@@ -8,8 +8,8 @@ use std::path::Path;
 
 use serde::de::DeserializeOwned;
 
-use nbeam_logger::process::LoggerReport;
 use nbeam_actuator::ActuatorReport as PlantReport;
+use nbeam_logger::process::LoggerReport;
 use nbeam_report::summary::{
     Counters, CpuSummary, EndingSummary, PipelineStats, ProcessSummary, RestartSummary,
 };
