@@ -1,12 +1,11 @@
-//! The samples as datagrams for the socket transport: each field in
-//! declaration order, in native byte order, encoded and decoded by value
-//! (no memory is reinterpreted). The samples are `#[repr(C)]` with explicit
-//! padding fields, so a datagram is as long as the sample iceoryx2 carries
-//! in shared memory and the two transports move equal payloads.
+//! The samples as datagrams for the socket transport: exactly the bytes the
+//! sample occupies in shared memory (every described sample is made of
+//! fields that tile it, padding included), so the two transports move equal
+//! payloads.
 
 use std::fmt;
 
-use nbeam_shared::samples::{Command, Estimate, Measurement};
+use nbeam_shared::samples::Described;
 
 /// A sample that travels as a datagram.
 pub trait Wire: Sized {
@@ -35,104 +34,24 @@ impl fmt::Display for WireError {
 
 impl std::error::Error for WireError {}
 
-/// The fields of one datagram, read in order.
-struct Reader<'a> {
-    rest: &'a [u8],
-    error: WireError,
-}
+impl<T: Described> Wire for T {
+    fn encode(&self, buf: &mut Vec<u8>) {
+        buf.clear();
+        buf.extend_from_slice(self.as_bytes());
+    }
 
-impl<'a> Reader<'a> {
-    fn new(bytes: &'a [u8], sample: &'static str) -> Reader<'a> {
-        let error = WireError {
-            sample,
+    fn decode(bytes: &[u8]) -> Result<Self, WireError> {
+        T::from_bytes(bytes).ok_or(WireError {
+            sample: T::DESC.rust_name,
             len: bytes.len(),
-        };
-        Reader { rest: bytes, error }
+        })
     }
-
-    fn take<const N: usize>(&mut self) -> Result<[u8; N], WireError> {
-        let (head, rest) = self
-            .rest
-            .split_first_chunk::<N>()
-            .ok_or_else(|| self.error.clone())?;
-        self.rest = rest;
-        Ok(*head)
-    }
-
-    /// `value`, if it used up the datagram.
-    fn end<T>(self, value: T) -> Result<T, WireError> {
-        if self.rest.is_empty() {
-            Ok(value)
-        } else {
-            Err(self.error)
-        }
-    }
-}
-
-/// A field of a sample: a number, or an array of them.
-trait Field: Sized {
-    fn put(&self, buf: &mut Vec<u8>);
-    fn read(r: &mut Reader) -> Result<Self, WireError>;
-}
-
-macro_rules! number_field {
-    ($($t:ty),*) => {$(
-        impl Field for $t {
-            fn put(&self, buf: &mut Vec<u8>) {
-                buf.extend_from_slice(&self.to_ne_bytes());
-            }
-            fn read(r: &mut Reader) -> Result<Self, WireError> {
-                r.take().map(<$t>::from_ne_bytes)
-            }
-        }
-    )*};
-}
-
-number_field!(u32, u64, f64);
-
-impl<T: Field + Copy + Default, const N: usize> Field for [T; N] {
-    fn put(&self, buf: &mut Vec<u8>) {
-        self.iter().for_each(|x| x.put(buf));
-    }
-    fn read(r: &mut Reader) -> Result<Self, WireError> {
-        let mut v = [T::default(); N];
-        for x in &mut v {
-            *x = T::read(r)?;
-        }
-        Ok(v)
-    }
-}
-
-/// `Wire` for a sample whose fields are listed in declaration order. The
-/// sample is destructured and built with every field named, so a field
-/// added to it fails to compile here rather than go unsent.
-macro_rules! wire {
-    ($($sample:ident { $($field:ident),* $(,)? })*) => {$(
-        impl Wire for $sample {
-            fn encode(&self, buf: &mut Vec<u8>) {
-                let $sample { $($field),* } = *self;
-                buf.clear();
-                $($field.put(buf);)*
-            }
-
-            fn decode(bytes: &[u8]) -> Result<Self, WireError> {
-                let mut r = Reader::new(bytes, stringify!($sample));
-                let sample = $sample { $($field: Field::read(&mut r)?),* };
-                r.end(sample)
-            }
-        }
-    )*};
-}
-
-wire! {
-    Measurement { seq, t, stamp_ns, y, x_measured, u_applied, flags, _pad }
-    Estimate { seq, stamp_ns, x_hat, k1_hat, p_diag, flags, _pad }
-    Command { seq, stamp_ns, u, d_hat, s, s2, flags, _pad }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nbeam_shared::samples::{Command, Estimate, Measurement};
 
     fn measurement() -> Measurement {
         Measurement {

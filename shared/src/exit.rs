@@ -22,6 +22,16 @@ pub enum Exit {
 }
 
 impl Exit {
+    /// Every status, in the order the bindings list them.
+    pub const ALL: [Exit; 6] = [
+        Exit::Success,
+        Exit::Failure,
+        Exit::Config,
+        Exit::ProcessFailed,
+        Exit::SamplesLost,
+        Exit::Interrupted,
+    ];
+
     pub fn code(self) -> u8 {
         self as u8
     }
@@ -53,14 +63,18 @@ mod tests {
 
     #[test]
     fn the_documented_statuses_are_distinct() {
-        let all = [
-            Exit::Success,
-            Exit::Failure,
-            Exit::Config,
-            Exit::ProcessFailed,
-            Exit::SamplesLost,
-            Exit::Interrupted,
-        ];
+        let all = Exit::ALL;
+        for e in all {
+            // A new status must join `Exit::ALL`: this match stops compiling.
+            match e {
+                Exit::Success
+                | Exit::Failure
+                | Exit::Config
+                | Exit::ProcessFailed
+                | Exit::SamplesLost
+                | Exit::Interrupted => {}
+            }
+        }
         let codes: std::collections::BTreeSet<u8> = all.iter().map(|e| e.code()).collect();
         assert_eq!(codes.len(), all.len());
         assert_eq!(Exit::Interrupted.code(), 128 + libc::SIGINT as u8);

@@ -45,26 +45,8 @@ pub const HARDWARE_LAYOUT: CLayout = CLayout {
 /// Every exit status, with the name its constant carries
 /// (`NBEAM_EXIT_<NAME>` in C, `EXIT_<NAME>` in Python).
 pub fn exit_statuses() -> Vec<(String, u8)> {
-    let all = [
-        Exit::Success,
-        Exit::Failure,
-        Exit::Config,
-        Exit::ProcessFailed,
-        Exit::SamplesLost,
-        Exit::Interrupted,
-    ];
-    for e in all {
-        // A new status must join the list above: this match stops compiling.
-        match e {
-            Exit::Success
-            | Exit::Failure
-            | Exit::Config
-            | Exit::ProcessFailed
-            | Exit::SamplesLost
-            | Exit::Interrupted => {}
-        }
-    }
-    all.iter()
+    Exit::ALL
+        .iter()
         .map(|e| (screaming_snake(&format!("{e:?}")), e.code()))
         .collect()
 }

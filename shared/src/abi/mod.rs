@@ -304,20 +304,43 @@ fn read_scalar(s: Scalar, b: &[u8]) -> Value {
 }
 
 /// A sample type declared through [`sample!`](crate::sample).
-pub trait Described: Copy + 'static {
+///
+/// # Safety
+/// Only the macro implements it: the type is `#[repr(C)]`, made of u32,
+/// u64 and f64 fields (and arrays of f64) that tile it without implicit
+/// padding (a test checks every description), so all its bytes are
+/// initialised and every bit pattern is a valid value.
+pub unsafe trait Described: Copy + Default + 'static {
     const DESC: SampleDesc;
 
     /// The sample's bytes, as a peer sees them in shared memory.
     fn as_bytes(&self) -> &[u8] {
-        // SAFETY: every described type is a `#[repr(C)]` struct of u32, u64
-        // and f64 fields with explicit padding, so all its bytes are
-        // initialised and it has no pointers.
+        // SAFETY: all bytes of a described type are initialised (the
+        // trait's contract).
         unsafe {
             core::slice::from_raw_parts(
                 (self as *const Self).cast::<u8>(),
                 core::mem::size_of::<Self>(),
             )
         }
+    }
+
+    /// The sample `bytes` holds, if it holds exactly one.
+    fn from_bytes(bytes: &[u8]) -> Option<Self> {
+        if bytes.len() != core::mem::size_of::<Self>() {
+            return None;
+        }
+        let mut sample = Self::default();
+        // SAFETY: the lengths are equal, and any bytes are a valid value of
+        // a described type (the trait's contract).
+        unsafe {
+            core::ptr::copy_nonoverlapping(
+                bytes.as_ptr(),
+                (&mut sample as *mut Self).cast::<u8>(),
+                bytes.len(),
+            );
+        }
+        Some(sample)
     }
 }
 
@@ -356,7 +379,9 @@ macro_rules! sample {
             )+
         }
 
-        impl $crate::abi::Described for $name {
+        // SAFETY: the fields are AbiType types; the layout test of
+        // `samples.rs` checks that they tile the struct.
+        unsafe impl $crate::abi::Described for $name {
             const DESC: $crate::abi::SampleDesc = $crate::abi::SampleDesc {
                 rust_name: stringify!($name),
                 type_name: $tn,
