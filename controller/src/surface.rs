@@ -7,7 +7,10 @@ use nbeam_shared::sig;
 pub struct Surface {
     pub gains: SurfaceGains,
     /// Floor on `|x1|` in `d/dt sig(x1)^(p1/q1)` (ERRATA 5); 0 = none.
-    pub singularity_floor: f64,
+    singularity_floor: f64,
+    /// `floor^(p1/q1 - 1)`: once `x1` is inside the floor (most of a
+    /// settled run) the power is of this constant, so it is taken once.
+    floor_power: f64,
 }
 
 impl Surface {
@@ -15,7 +18,16 @@ impl Surface {
         Surface {
             gains,
             singularity_floor,
+            floor_power: singularity_floor.powf(Self::ratio(&gains) - 1.0),
         }
+    }
+
+    fn ratio(g: &SurfaceGains) -> f64 {
+        f64::from(g.p1) / f64::from(g.q1)
+    }
+
+    pub fn singularity_floor(&self) -> f64 {
+        self.singularity_floor
     }
 
     /// `s2 = x2 + α1 x1 + β1 sig(x1)^(p1/q1) + s` (13) with `y_d = 0`.
@@ -29,12 +41,15 @@ impl Surface {
     /// `x1 = 0`; returns the value and whether the floor acted.
     #[inline]
     pub fn d_sig_x1(&self, x1: f64, x2: f64) -> (f64, bool) {
-        let g = &self.gains;
-        let r = f64::from(g.p1) / f64::from(g.q1);
+        let r = Self::ratio(&self.gains);
         let a = x1.abs();
         let floored = a < self.singularity_floor;
-        let a = if floored { self.singularity_floor } else { a };
-        (r * a.powf(r - 1.0) * x2, floored)
+        let power = if floored {
+            self.floor_power
+        } else {
+            a.powf(r - 1.0)
+        };
+        (r * power * x2, floored)
     }
 
     /// `δ s2 + μ sig(s2)^(p2/q2)`: the right side of (16) with its sign flipped.
@@ -73,6 +88,18 @@ mod tests {
         let (v, floored) = s.d_sig_x1(x1, x2);
         assert!(!floored);
         assert!((v - fd).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_floored_power_is_the_power_of_the_floor() {
+        for floor in [1e-5, 1e-3, 0.25] {
+            let s = surface(floor);
+            for x1 in [0.0, 1e-9, -floor / 2.0, floor * 0.999] {
+                let (v, floored) = s.d_sig_x1(x1, 2.0);
+                assert!(floored);
+                assert_eq!(v.to_bits(), (0.6 * floor.powf(0.6 - 1.0) * 2.0).to_bits());
+            }
+        }
     }
 
     #[test]

@@ -241,11 +241,18 @@ impl MetricsAccumulator {
 
     #[inline]
     pub fn push(&mut self, r: &StepRecord) {
+        self.digest.push(r);
+        self.push_except_digest(r);
+    }
+
+    /// [`MetricsAccumulator::push`] for a caller that digests the record
+    /// itself, through [`MetricsAccumulator::digest_mut`].
+    #[inline]
+    pub fn push_except_digest(&mut self, r: &StepRecord) {
         if self.u.n == 0 {
             self.s2_initial = r.s2;
             self.s_initial = r.s;
         }
-        self.digest.push(r);
         self.u.push(r.u);
         self.uc.push(r.u_c);
         let e_y = Self::deflection(r);
@@ -274,6 +281,10 @@ impl MetricsAccumulator {
 
     pub fn digest(&self) -> TrajectoryDigest {
         self.digest
+    }
+
+    pub fn digest_mut(&mut self) -> &mut TrajectoryDigest {
+        &mut self.digest
     }
 
     pub fn samples(&self) -> u64 {

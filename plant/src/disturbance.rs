@@ -1,17 +1,136 @@
-//! The external load disturbance `d(t)` as a sum of the paper's terms.
+//! The external load disturbance `d(t)` as a sum of the paper's terms, and
+//! its values on the integrator's grid, tabulated once per scenario.
+//!
+//! `d(t)` does not depend on the state, the gains or the noise, so every
+//! trial of a tuning campaign and every period of a run samples the same
+//! values; its `sin` and `sqrt` were most of a period's cost. A table holds
+//! exactly the `f64`s the direct evaluation gives (both go through
+//! [`Disturbance::fill_period`]), so a tabulated run is bit-identical to a
+//! direct one.
+
+use std::sync::{Arc, Mutex};
 
 use nbeam_shared::config::{DisturbanceShape, DisturbanceTerm};
 
-#[derive(Clone, Debug, Default, PartialEq)]
+/// Tables larger than this many values (32 MiB) are not built; such long
+/// runs evaluate `d(t)` directly.
+pub const MAX_TABLE_VALUES: usize = 4 << 20;
+
+/// How many tables the process keeps for reuse.
+const CACHED_TABLES: usize = 4;
+
+/// Where the integrator samples `d(t)`: `periods` periods of `ts`, each cut
+/// into `substeps` RK4 steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Grid {
+    pub ts: f64,
+    pub substeps: u32,
+    pub periods: u64,
+}
+
+impl Grid {
+    /// Values per period: `d(t_k)`, then each substep's midpoint and end.
+    pub fn per_period(&self) -> usize {
+        1 + 2 * self.substeps as usize
+    }
+
+    fn values(&self) -> Option<usize> {
+        usize::try_from(self.periods)
+            .ok()?
+            .checked_mul(self.per_period())
+    }
+}
+
+/// `d` on a [`Grid`], period after period.
+#[derive(Debug, PartialEq)]
+pub struct DisturbanceTable {
+    terms: Vec<DisturbanceTerm>,
+    grid: Grid,
+    values: Box<[f64]>,
+}
+
+impl DisturbanceTable {
+    fn build(d: &Disturbance, grid: Grid) -> DisturbanceTable {
+        let n = grid.per_period();
+        let mut values = vec![0.0; n * grid.periods as usize].into_boxed_slice();
+        for (k, period) in values.chunks_exact_mut(n).enumerate() {
+            d.fill_period(k as f64 * grid.ts, grid.ts, grid.substeps, period);
+        }
+        DisturbanceTable {
+            terms: d.terms.clone(),
+            grid,
+            values,
+        }
+    }
+
+    fn is_for(&self, terms: &[DisturbanceTerm], grid: Grid) -> bool {
+        self.grid == grid && self.terms == terms
+    }
+
+    /// The values of period `k`, if the table reaches it.
+    #[inline]
+    fn period(&self, k: u64) -> Option<&[f64]> {
+        let n = self.grid.per_period();
+        let start = usize::try_from(k).ok()?.checked_mul(n)?;
+        self.values.get(start..start + n)
+    }
+}
+
+/// The tables built so far in this process, newest last.
+static TABLES: Mutex<Vec<Arc<DisturbanceTable>>> = Mutex::new(Vec::new());
+
+/// The table of `d` on `grid`, built on first use and shared after; `None`
+/// when it would be larger than [`MAX_TABLE_VALUES`].
+fn shared_table(d: &Disturbance, grid: Grid) -> Option<Arc<DisturbanceTable>> {
+    if grid.values()? > MAX_TABLE_VALUES || d.terms.is_empty() {
+        return None;
+    }
+    // A poisoned lock only means another thread panicked while it held it;
+    // the tables are immutable once pushed, so the list is still sound.
+    let mut tables = TABLES.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(t) = tables.iter().find(|t| t.is_for(&d.terms, grid)) {
+        return Some(Arc::clone(t));
+    }
+    let table = Arc::new(DisturbanceTable::build(d, grid));
+    if tables.len() == CACHED_TABLES {
+        tables.remove(0);
+    }
+    tables.push(Arc::clone(&table));
+    Some(table)
+}
+
+#[derive(Clone, Debug, Default)]
 pub struct Disturbance {
     terms: Vec<DisturbanceTerm>,
+    table: Option<Arc<DisturbanceTable>>,
+}
+
+impl PartialEq for Disturbance {
+    fn eq(&self, other: &Self) -> bool {
+        self.terms == other.terms
+    }
 }
 
 impl Disturbance {
+    /// `d(t)` evaluated directly at every call.
     pub fn new(terms: &[DisturbanceTerm]) -> Disturbance {
         Disturbance {
             terms: terms.to_vec(),
+            table: None,
         }
+    }
+
+    /// `d(t)` read from the process's shared table for `grid` (built on
+    /// first use); directly evaluated past the table or when it would be
+    /// too large. The values are the same either way.
+    pub fn tabulated(terms: &[DisturbanceTerm], grid: Grid) -> Disturbance {
+        let mut d = Disturbance::new(terms);
+        d.table = shared_table(&d, grid);
+        d
+    }
+
+    pub fn is_tabulated(&self) -> bool {
+        self.table.is_some()
     }
 
     #[inline]
@@ -23,6 +142,27 @@ impl Disturbance {
                 DisturbanceShape::SinSqrt => term.amplitude * (term.omega * (t + 1.0).sqrt()).sin(),
             })
             .sum()
+    }
+
+    /// `d` where RK4 samples the period `[t, t + period)` cut into
+    /// `substeps` steps: `out[0] = d(t)`, then per substep its midpoint and
+    /// its end. A substep's end is the next one's start, so it is evaluated
+    /// once.
+    #[inline]
+    pub fn fill_period(&self, t: f64, period: f64, substeps: u32, out: &mut [f64]) {
+        let h = period / f64::from(substeps);
+        out[0] = self.at(t);
+        for (i, pair) in (0..substeps).zip(out[1..].chunks_exact_mut(2)) {
+            let start = t + f64::from(i) * h;
+            pair[0] = self.at(start + 0.5 * h);
+            pair[1] = self.at(t + f64::from(i + 1) * h);
+        }
+    }
+
+    /// The tabulated values of period `k`, if there is a table that reaches it.
+    #[inline]
+    pub fn table_period(&self, k: u64) -> Option<&[f64]> {
+        self.table.as_deref()?.period(k)
     }
 
     /// `sup |d|`, bounded by the sum of amplitudes (Assumption 4).
@@ -55,5 +195,77 @@ mod tests {
         assert!((d.at(t) - expected).abs() < 1e-15);
         assert_eq!(d.bound(), 5.0);
         assert_eq!(Disturbance::default().at(1.0), 0.0);
+    }
+
+    fn paper_terms(amplitude: f64, omega: f64) -> [DisturbanceTerm; 2] {
+        [
+            DisturbanceTerm {
+                shape: DisturbanceShape::Sin,
+                amplitude,
+                omega,
+            },
+            DisturbanceTerm {
+                shape: DisturbanceShape::SinSqrt,
+                amplitude: 3.0,
+                omega: 0.2,
+            },
+        ]
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_table_holds_the_directly_evaluated_values(
+            amplitude in -5.0f64..5.0,
+            omega in 0.01f64..10.0,
+            ts in 1e-4f64..1e-2,
+            substeps in 1u32..16,
+            periods in 1u64..300,
+        ) {
+            let terms = paper_terms(amplitude, omega);
+            let grid = Grid { ts, substeps, periods };
+            let table = Disturbance::tabulated(&terms, grid);
+            proptest::prop_assert!(table.is_tabulated());
+            let direct = Disturbance::new(&terms);
+            let mut expected = vec![0.0; grid.per_period()];
+            for k in 0..periods {
+                direct.fill_period(k as f64 * ts, ts, substeps, &mut expected);
+                let got = table.table_period(k).expect("inside the table");
+                proptest::prop_assert_eq!(
+                    got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    expected.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+                );
+            }
+            proptest::prop_assert!(table.table_period(periods).is_none());
+        }
+    }
+
+    #[test]
+    fn one_table_per_grid_is_shared_and_huge_or_empty_ones_are_not_built() {
+        let terms = paper_terms(2.0, 0.3);
+        let grid = Grid {
+            ts: 1e-3,
+            substeps: 10,
+            periods: 1000,
+        };
+        let (a, b) = (
+            Disturbance::tabulated(&terms, grid),
+            Disturbance::tabulated(&terms, grid),
+        );
+        let (ta, tb) = (a.table.expect("table"), b.table.expect("table"));
+        assert!(Arc::ptr_eq(&ta, &tb));
+        let other = Disturbance::tabulated(
+            &terms,
+            Grid {
+                substeps: 5,
+                ..grid
+            },
+        );
+        assert!(!Arc::ptr_eq(&ta, &other.table.expect("table")));
+        let huge = Grid {
+            periods: (MAX_TABLE_VALUES / 21 + 1) as u64,
+            ..grid
+        };
+        assert!(!Disturbance::tabulated(&terms, huge).is_tabulated());
+        assert!(!Disturbance::tabulated(&[], grid).is_tabulated());
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod disturbance;
 pub mod dynamics;
+pub mod lanes;
 pub mod noise;
 pub mod process;
 pub mod saturation;

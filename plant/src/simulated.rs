@@ -5,6 +5,7 @@ use nbeam_shared::config::Scenario;
 use nbeam_shared::record::MeasurementIn;
 use nbeam_shared::Coefficients;
 
+use crate::disturbance::Grid;
 use crate::dynamics::integrate_period;
 use crate::noise::Noise;
 use crate::{Disturbance, Limits};
@@ -48,14 +49,38 @@ pub struct SimulatedPlant {
     x: [f64; 2],
     u_applied_prev: f64,
     counters: PlantCounters,
+    /// `d` of the current period when it is not tabulated.
+    scratch: Vec<f64>,
 }
 
 impl SimulatedPlant {
+    /// The beam of `scenario`, its disturbance read from the process's
+    /// shared table for the scenario's run (see [`Disturbance::tabulated`]).
     pub fn new(scenario: &Scenario, coefficients: Coefficients) -> SimulatedPlant {
+        let p = &scenario.plant;
+        let grid = Grid {
+            ts: scenario.timing.ts,
+            substeps: p.substeps,
+            periods: scenario.timing.steps(),
+        };
+        SimulatedPlant::with_disturbance(
+            scenario,
+            coefficients,
+            Disturbance::tabulated(&p.disturbance, grid),
+        )
+    }
+
+    /// The beam of `scenario` with `d(t)` given; [`SimulatedPlant::new`]
+    /// with `Disturbance::new` evaluates it directly, with the same bits.
+    pub fn with_disturbance(
+        scenario: &Scenario,
+        coefficients: Coefficients,
+        disturbance: Disturbance,
+    ) -> SimulatedPlant {
         let p = &scenario.plant;
         SimulatedPlant {
             coefficients,
-            disturbance: Disturbance::new(&p.disturbance),
+            disturbance,
             limits: Limits::new(p.saturation.as_ref()),
             noise: Noise::new(&p.noise),
             ts: scenario.timing.ts,
@@ -65,6 +90,7 @@ impl SimulatedPlant {
             x: p.x0,
             u_applied_prev: 0.0,
             counters: PlantCounters::default(),
+            scratch: vec![0.0; 1 + 2 * p.substeps as usize],
         }
     }
 
@@ -84,6 +110,40 @@ impl SimulatedPlant {
         self.counters
     }
 
+    pub fn coefficients(&self) -> &Coefficients {
+        &self.coefficients
+    }
+
+    pub fn ts(&self) -> f64 {
+        self.ts
+    }
+
+    pub fn substeps(&self) -> u32 {
+        self.substeps
+    }
+
+    /// `d` at `t_k`, tabulated or evaluated.
+    fn d_now(&self) -> f64 {
+        match self.disturbance.table_period(self.k) {
+            Some(d) => d[0],
+            None => self.disturbance.at(self.time()),
+        }
+    }
+
+    /// `d` where this period's RK4 samples it.
+    #[inline]
+    pub fn period_disturbance(&mut self) -> &[f64] {
+        let t = self.time();
+        match self.disturbance.table_period(self.k) {
+            Some(d) => d,
+            None => {
+                let (ts, n) = (self.ts, self.substeps);
+                self.disturbance.fill_period(t, ts, n, &mut self.scratch);
+                &self.scratch
+            }
+        }
+    }
+
     /// Measurement `k` (draws the measurement noise) and the truth beside it.
     pub fn measure(&mut self) -> (MeasurementIn, Truth) {
         let t = self.time();
@@ -99,13 +159,25 @@ impl SimulatedPlant {
             seq: self.k,
             t,
             x: self.x,
-            d: self.disturbance.at(t),
+            d: self.d_now(),
         };
         (m, truth)
     }
 
     /// Apply `u_c` over `[t_k, t_{k+1})` and move to `k + 1`.
+    #[inline]
     pub fn advance(&mut self, u_c: f64) -> Applied {
+        let applied = self.limit(u_c);
+        let (c, x, ts, n) = (self.coefficients, self.x, self.ts, self.substeps);
+        let x = integrate_period(&c, x, ts, n, applied.u, self.period_disturbance());
+        self.complete(x, applied);
+        applied
+    }
+
+    /// The input the plant applies for a request `u_c`: saturated, or the
+    /// safe command for a non-finite request; counted.
+    #[inline]
+    pub fn limit(&mut self, u_c: f64) -> Applied {
         let applied = if u_c.is_finite() {
             let (u, limited) = self.limits.apply(u_c);
             Applied {
@@ -122,19 +194,16 @@ impl SimulatedPlant {
         };
         self.counters.saturated += u64::from(applied.limited);
         self.counters.non_finite_replaced += u64::from(applied.replaced);
-        let x = integrate_period(
-            &self.coefficients,
-            &self.disturbance,
-            self.x,
-            self.time(),
-            self.ts,
-            self.substeps,
-            applied.u,
-        );
+        applied
+    }
+
+    /// End the period with the integrated state `x`: add the process noise
+    /// and move to `k + 1`.
+    #[inline]
+    pub fn complete(&mut self, x: [f64; 2], applied: Applied) {
         let w = self.noise.process();
         self.x = [x[0] + w[0], x[1] + w[1]];
         self.u_applied_prev = applied.u;
         self.k += 1;
-        applied
     }
 }

@@ -10,6 +10,19 @@ const PRIME: u64 = 0x0000_0100_0000_01b3;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TrajectoryDigest(u64);
 
+/// The 64-bit words a record contributes, in order: `seq`, then the bit
+/// patterns of its values; each word goes in as its little-endian bytes.
+const WORDS: usize = 14;
+
+#[inline]
+fn words(record: &StepRecord) -> [u64; WORDS] {
+    let mut w = [record.seq; WORDS];
+    for (w, v) in w[1..].iter_mut().zip(record.digest_fields()) {
+        *w = v.to_bits();
+    }
+    w
+}
+
 impl Default for TrajectoryDigest {
     fn default() -> Self {
         TrajectoryDigest(OFFSET)
@@ -19,9 +32,29 @@ impl Default for TrajectoryDigest {
 impl TrajectoryDigest {
     #[inline]
     pub fn push(&mut self, record: &StepRecord) {
-        self.push_u64(record.seq);
-        for v in record.digest_fields() {
-            self.push_u64(v.to_bits());
+        for w in words(record) {
+            self.push_u64(w);
+        }
+    }
+
+    /// [`TrajectoryDigest::push`] of `records[i]` into `digests[i]`, the
+    /// byte chains interleaved. Each byte waits on the previous one's
+    /// multiply, so one digest runs at the multiplier's latency; several
+    /// independent ones side by side run at its throughput. The digests are
+    /// the ones pushing each record in turn gives (tested).
+    #[inline]
+    pub fn push_side_by_side<const N: usize>(
+        digests: &mut [TrajectoryDigest; N],
+        records: &[StepRecord; N],
+    ) {
+        let words = records.each_ref().map(words);
+        for w in 0..WORDS {
+            for byte in 0..8 {
+                for (d, words) in digests.iter_mut().zip(&words) {
+                    d.0 ^= (words[w] >> (8 * byte)) & 0xff;
+                    d.0 = d.0.wrapping_mul(PRIME);
+                }
+            }
         }
     }
 
@@ -64,6 +97,29 @@ mod tests {
         let mut c = TrajectoryDigest::default();
         c.push(&r);
         assert_eq!(a, c);
+    }
+
+    #[test]
+    fn side_by_side_digests_are_the_digests_one_at_a_time() {
+        let records: [StepRecord; 3] = std::array::from_fn(|i| StepRecord {
+            seq: i as u64 * 7919,
+            t: 0.1 * i as f64,
+            x: [1.0 / (i as f64 + 3.0), -2.5],
+            y: f64::NAN,
+            u: -0.0,
+            s2: 1e300 * i as f64,
+            ..StepRecord::default()
+        });
+        let mut alone = [TrajectoryDigest::default(); 3];
+        let mut together = alone;
+        for _ in 0..3 {
+            for (d, r) in alone.iter_mut().zip(&records) {
+                d.push(r);
+            }
+            TrajectoryDigest::push_side_by_side(&mut together, &records);
+        }
+        assert_eq!(alone, together);
+        assert_ne!(alone[0], alone[1]);
     }
 
     #[test]

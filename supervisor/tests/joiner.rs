@@ -100,7 +100,8 @@ fn a_process_joins_a_running_pipeline_from_the_documented_abi() {
     let mut seen = Vec::new();
     let mut progress = None;
     let deadline = Instant::now() + Duration::from_secs(30);
-    while seen.len() < 1000 && Instant::now() < deadline {
+    // Status is published on a timer, not per period: wait for both.
+    while (seen.len() < 1000 || progress.is_none()) && Instant::now() < deadline {
         while let Some(m) = measurements.receive().expect("receive") {
             seen.push(*m);
         }

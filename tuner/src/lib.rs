@@ -6,6 +6,7 @@
 //! * [`config`]: the `[tuning]` section of a scenario file and its validation;
 //! * [`space`]: which gains can be searched and how a point becomes a scenario;
 //! * [`cost`]: the cost of a trial and its documented penalties;
+//! * [`robust`]: a candidate's cost over noise seeds and plant stiffnesses;
 //! * [`trial`]: one candidate in-process or as a whole lockstep pipeline;
 //! * [`tune`]: the loop that joins them; [`output`]: what it writes.
 
@@ -13,6 +14,7 @@ pub mod config;
 pub mod cost;
 pub mod output;
 pub mod pso;
+pub mod robust;
 pub mod space;
 pub mod trial;
 pub mod tune;

@@ -116,11 +116,14 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
             elapsed_s,
         } => {
             written.generation(&file, &plan, rows, improved.then_some(best));
+            let on_bounds = output::on_bounds_of(&plan, best);
             let done = progress::Generation {
                 index,
                 rows,
                 best,
+                on_bounds: &on_bounds,
                 trials,
+                cases: plan.cases.len(),
                 elapsed_s,
             };
             progress.generation(&done, interrupt::requested());
@@ -190,7 +193,7 @@ struct Written {
 impl Written {
     fn create(dir: &Path, plan: &Plan) -> Result<Written, OutputError> {
         Ok(Written {
-            history: HistoryWriter::create(&dir.join("history.csv"), &plan.space)?,
+            history: HistoryWriter::create(&dir.join("history.csv"), plan)?,
             best_path: dir.join("best.toml"),
             error: None,
         })

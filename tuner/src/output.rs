@@ -10,7 +10,9 @@ use serde_json::{json, Value as Json};
 use nbeam_shared::Scenario;
 
 use crate::config::{Plan, TuningFile};
-use crate::space::{Dimension, Space, Value};
+use crate::pso::StopReason;
+use crate::robust::{CaseSet, Spread};
+use crate::space::{Dimension, OnBound, Space, Value, ON_BOUND_FRACTION};
 use crate::tune::{Report, TrialMode, TrialRow};
 
 /// Why an output could not be written.
@@ -37,10 +39,25 @@ fn opt(x: Option<f64>) -> String {
     x.map_or(String::new(), |v| format!("{v:?}"))
 }
 
+/// The columns `history.csv` adds with `[tuning.robust]`: the spread of
+/// each candidate over its cases.
+pub const ROBUST_COLUMNS: [&str; 10] = [
+    "n_cases",
+    "cost_min",
+    "cost_max",
+    "cost_mean",
+    "settled_cases",
+    "ts_worst",
+    "ts_mean",
+    "ey_inf_worst",
+    "uc_inf_worst",
+    "worst_case",
+];
+
 /// The header of `history.csv`.
-pub fn history_header(space: &Space) -> String {
+pub fn history_header(plan: &Plan) -> String {
     let mut cols = vec!["generation".to_string(), "particle".to_string()];
-    cols.extend(space.names().iter().map(|n| n.to_string()));
+    cols.extend(plan.space.names().iter().map(|n| n.to_string()));
     cols.extend(
         [
             "cost",
@@ -52,6 +69,9 @@ pub fn history_header(space: &Space) -> String {
         ]
         .map(String::from),
     );
+    if plan.cases.robust().is_some() {
+        cols.extend(ROBUST_COLUMNS.map(String::from));
+    }
     cols.join(",")
 }
 
@@ -72,7 +92,25 @@ pub fn history_line(row: &TrialRow) -> String {
     cols.push(opt(e.uc_inf));
     cols.push(e.constraint_broken.to_string());
     cols.push(e.digest.clone().unwrap_or_default());
+    if let Some(spread) = &row.robust {
+        cols.extend(spread_columns(spread));
+    }
     cols.join(",")
+}
+
+fn spread_columns(s: &Spread) -> [String; 10] {
+    [
+        s.n_cases.to_string(),
+        format!("{:?}", s.cost_min),
+        format!("{:?}", s.cost_max),
+        format!("{:?}", s.cost_mean),
+        s.settled_cases.to_string(),
+        opt(s.ts_worst),
+        opt(s.ts_mean),
+        opt(s.ey_inf_worst),
+        opt(s.uc_inf_worst),
+        s.worst_case.to_string(),
+    ]
 }
 
 /// `history.csv`, appended one generation at a time and flushed, so an
@@ -83,13 +121,13 @@ pub struct HistoryWriter {
 }
 
 impl HistoryWriter {
-    pub fn create(path: &Path, space: &Space) -> Result<HistoryWriter, OutputError> {
+    pub fn create(path: &Path, plan: &Plan) -> Result<HistoryWriter, OutputError> {
         let file = File::create(path).map_err(io(path))?;
         let mut w = HistoryWriter {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
         };
-        writeln!(w.out, "{}", history_header(space)).map_err(io(path))?;
+        writeln!(w.out, "{}", history_header(plan)).map_err(io(path))?;
         Ok(w)
     }
 
@@ -122,6 +160,9 @@ pub fn best_toml(file: &TuningFile, plan: &Plan, row: &TrialRow) -> Result<Strin
         generation_label(row),
         row.particle
     );
+    if let Some(robust) = plan.cases.robust() {
+        text.push_str(&format!("# The cost is the {robust}.\n"));
+    }
     for (d, v) in plan.space.dimensions.iter().zip(&row.values) {
         text.push_str(&format!("# {} = {}\n", d.name(), v.text()));
     }
@@ -153,7 +194,7 @@ fn params_json(plan: &Plan, values: &[Value]) -> Json {
 
 fn row_json(plan: &Plan, row: &TrialRow) -> Json {
     let e = &row.evaluation;
-    json!({
+    let mut j = json!({
         "cost": e.cost,
         "status": e.status,
         "settling_time": e.settling_time,
@@ -164,6 +205,68 @@ fn row_json(plan: &Plan, row: &TrialRow) -> Json {
         "particle": row.particle,
         "digest": e.digest,
         "detail": e.detail,
+    });
+    if let Some(spread) = &row.robust {
+        j["robust"] = spread_json(&plan.cases, spread);
+    }
+    j
+}
+
+/// A candidate's figures over its cases, with its worst case named.
+fn spread_json(cases: &CaseSet, spread: &Spread) -> Json {
+    let mut j = serde_json::to_value(spread).unwrap_or(Json::Null);
+    let worst = cases.cases().get(spread.worst_case);
+    j["worst_case_noise_seed"] = json!(worst.map(|c| c.noise_seed));
+    j["worst_case_k1"] = json!(worst.and_then(|c| c.k1));
+    j
+}
+
+/// The best candidate's parameters on (or near) a bound of the box.
+pub fn on_bounds_of(plan: &Plan, best: &TrialRow) -> Vec<OnBound> {
+    plan.space.on_bounds(&best.position, ON_BOUND_FRACTION)
+}
+
+fn on_bounds_json(found: &[OnBound]) -> Json {
+    found
+        .iter()
+        .map(|b| json!({"parameter": b.parameter, "bound": b.bound.as_str(), "value": b.value}))
+        .collect()
+}
+
+/// The best row, with the parameters it has on a bound.
+fn best_json(plan: &Plan, best: &TrialRow) -> Json {
+    let mut j = row_json(plan, best);
+    j["on_bounds"] = on_bounds_json(&on_bounds_of(plan, best));
+    j
+}
+
+/// The case set of `[tuning.robust]`, or `null`.
+fn robust_json(cases: &CaseSet) -> Json {
+    match cases.robust() {
+        None => Json::Null,
+        Some(r) => json!({
+            "aggregate": r.aggregate.as_str(),
+            "cases": cases.len(),
+            "seeds": r.seeds,
+            "first_seed": r.first_seed,
+            "k1": r.k1,
+            "nominal_k1": r.nominal_k1,
+        }),
+    }
+}
+
+/// How the stall rule ended the search, or `null` if it did not.
+fn stall_json(plan: &Plan, report: &Report) -> Json {
+    if report.stop != StopReason::Stalled {
+        return Json::Null;
+    }
+    json!({
+        "rule": "stall_generations",
+        "stall_generations": plan.settings.stall_generations,
+        "generations_run": report.generations,
+        "last_generation": report.generations.checked_sub(1),
+        "generations_planned": plan.settings.generations,
+        "best_generation": report.best.as_ref().and_then(|b| b.generation),
     })
 }
 
@@ -190,10 +293,15 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
         "generations": report.generations,
         "stop": report.stop,
         "interrupted": report.interrupted(),
+        "stall": stall_json(plan, report),
         "trials": report.trials,
         "failed_trials": report.failed_trials(),
         "wall_s": report.wall_s,
         "trials_per_second": report.trials_per_second(),
+        "cases_per_trial": report.cases,
+        "runs": report.runs(),
+        "runs_per_second": report.runs_per_second(),
+        "robust": robust_json(&plan.cases),
         "swarm": {
             "inertia": format!("{:?}", s.inertia),
             "c1": s.c1,
@@ -211,7 +319,7 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
             "failure_cost": m.failure(),
         },
         "baseline": report.baseline.as_ref().map(|r| row_json(plan, r)),
-        "best": report.best.as_ref().map(|r| row_json(plan, r)),
+        "best": report.best.as_ref().map(|r| best_json(plan, r)),
         "improvement": match (&report.baseline, &report.best) {
             (Some(b), Some(t)) => Some(b.evaluation.cost - t.evaluation.cost),
             _ => None,
@@ -260,7 +368,7 @@ pub fn summary_text(summary: &Json) -> String {
     let mut out = String::new();
     let _ = writeln!(
         out,
-        "tuned {} ({} trials, {}): {} generations of {} particles, {} trials in {} s = {} trials/s; stop: {}",
+        "tuned {} ({} trials, {}): {} generations of {} particles, {} trials{} in {} s = {} trials/s; stop: {}",
         text(&summary["scenario"]),
         text(&summary["mode"]),
         match summary["mode"].as_str() {
@@ -270,9 +378,18 @@ pub fn summary_text(summary: &Json) -> String {
         summary["generations"],
         summary["particles"],
         summary["trials"],
+        match summary["robust"].is_null() {
+            true => String::new(),
+            false => format!(
+                " (and the baseline), each over {} cases: {} runs, {} runs/s,",
+                summary["cases_per_trial"],
+                summary["runs"],
+                fixed(&summary["runs_per_second"])
+            ),
+        },
         fixed(&summary["wall_s"]),
         fixed(&summary["trials_per_second"]),
-        text(&summary["stop"]),
+        stop_text(summary),
     );
     for (label, key) in [("scenario's gains", "baseline"), ("best", "best")] {
         let r = &summary[key];
@@ -289,6 +406,10 @@ pub fn summary_text(summary: &Json) -> String {
             r["params"]
         );
     }
+    out.push_str(&robust_text(summary));
+    for b in on_bounds_in(summary) {
+        let _ = writeln!(out, "  warning: best {}", b.advice());
+    }
     if summary["failed_trials"].as_u64().unwrap_or(0) > 0 {
         let _ = writeln!(
             out,
@@ -302,6 +423,97 @@ pub fn summary_text(summary: &Json) -> String {
         text(&summary["out_dir"])
     );
     out
+}
+
+/// Why the search stopped; for the stall rule, when and after what.
+fn stop_text(summary: &Json) -> String {
+    let stall = &summary["stall"];
+    if stall.is_null() {
+        return text(&summary["stop"]).to_string();
+    }
+    format!(
+        "the stall rule (tuning.stall_generations = {}): the best, from generation {}, did not improve for {} generations, so the search stopped after generation {} ({} of {} generations run)",
+        stall["stall_generations"],
+        stall["best_generation"],
+        stall["stall_generations"],
+        stall["last_generation"],
+        stall["generations_run"],
+        stall["generations_planned"],
+    )
+}
+
+/// The robust figures of the scenario's gains and of the best, or nothing.
+fn robust_text(summary: &Json) -> String {
+    let r = &summary["robust"];
+    if r.is_null() {
+        return String::new();
+    }
+    let k1 = match r["k1"].as_array() {
+        Some(values) => values
+            .iter()
+            .map(Json::to_string)
+            .collect::<Vec<_>>()
+            .join(", "),
+        None => format!("{} (the model's)", r["nominal_k1"]),
+    };
+    let mut out = format!(
+        "  robust cost: the {} of {} cases = {} noise seeds from {} x plant K1 {{{k1}}} (the controller assumes K1 = {}):\n",
+        text(&r["aggregate"]),
+        r["cases"],
+        r["seeds"],
+        r["first_seed"],
+        r["nominal_k1"],
+    );
+    for (label, key) in [("scenario's gains", "baseline"), ("best", "best")] {
+        let s = &summary[key]["robust"];
+        if s.is_null() {
+            continue;
+        }
+        let _ = writeln!(
+            out,
+            "    {label:<16} worst t_s {}  mean t_s {}  (settled {}/{})  worst ‖e_y‖∞ {}  worst ‖u_c‖∞ {}  case costs {} .. {}, mean {}",
+            fixed(&s["ts_worst"]),
+            fixed(&s["ts_mean"]),
+            s["settled_cases"],
+            s["n_cases"],
+            fixed(&s["ey_inf_worst"]),
+            fixed(&s["uc_inf_worst"]),
+            fixed(&s["cost_min"]),
+            fixed(&s["cost_max"]),
+            fixed(&s["cost_mean"]),
+        );
+    }
+    out
+}
+
+/// The best's parameters on a bound, read back from the summary with the
+/// bounds of its `parameters`.
+fn on_bounds_in(summary: &Json) -> Vec<OnBound> {
+    let Some(found) = summary["best"]["on_bounds"].as_array() else {
+        return Vec::new();
+    };
+    let params = summary["parameters"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    found
+        .iter()
+        .filter_map(|b| {
+            let name = b["parameter"].as_str()?;
+            let parameter = crate::space::Gain::from_name(name)?.name();
+            let p = params.iter().find(|p| p["name"] == name)?;
+            let (bound, limit) = match b["bound"].as_str()? {
+                "lower" => (crate::space::Bound::Lower, p["lower"].as_f64()?),
+                _ => (crate::space::Bound::Upper, p["upper"].as_f64()?),
+            };
+            Some(OnBound {
+                parameter,
+                bound,
+                value: b["value"].as_f64()?,
+                limit,
+            })
+        })
+        .collect()
 }
 
 /// A string of the summary, or `?` where there is none.

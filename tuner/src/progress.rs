@@ -3,6 +3,7 @@
 
 use indicatif::{ProgressBar, ProgressStyle};
 
+use nbeam_tuner::space::OnBound;
 use nbeam_tuner::tune::TrialRow;
 
 /// The bar, or nothing when stderr is not a terminal or the summary is JSON.
@@ -40,12 +41,17 @@ impl Progress {
         };
         let rows = done.rows;
         let mean = rows.iter().map(|r| r.evaluation.cost).sum::<f64>() / rows.len().max(1) as f64;
+        let rate = done.trials as f64 / done.elapsed_s.max(1e-9);
+        let runs = match done.cases {
+            0 | 1 => String::new(),
+            n => format!(" ({:.0} runs/s)", rate * n as f64),
+        };
         bar.set_position(u64::from(done.index) + 1);
         bar.set_message(format!(
-            "best {:.4}  mean {:.4}  {:.1} trials/s",
+            "best {:.4}  mean {:.4}  {rate:.1} trials/s{runs}{}",
             done.best.evaluation.cost,
             mean,
-            done.trials as f64 / done.elapsed_s.max(1e-9)
+            on_bounds_note(done.on_bounds)
         ));
         if stopping && !self.stop_noted {
             self.stop_noted = true;
@@ -65,8 +71,28 @@ pub struct Generation<'a> {
     pub index: u32,
     pub rows: &'a [TrialRow],
     pub best: &'a TrialRow,
+    /// The best's parameters on a bound of the box.
+    pub on_bounds: &'a [OnBound],
     pub trials: u64,
+    /// Trials per candidate.
+    pub cases: usize,
     pub elapsed_s: f64,
+}
+
+/// The best's parameters on a bound, named with their bound, and the advice.
+fn on_bounds_note(found: &[OnBound]) -> String {
+    if found.is_empty() {
+        return String::new();
+    }
+    let names: Vec<String> = found
+        .iter()
+        .map(|b| format!("{} {}", b.parameter, b.bound.as_str()))
+        .collect();
+    let them = if names.len() == 1 { "it" } else { "them" };
+    format!(
+        "  best on a bound: {} (widen {them} in [tuning.parameters])",
+        names.join(", ")
+    )
 }
 
 fn bar(generations: u32) -> ProgressBar {

@@ -223,6 +223,74 @@ impl Dimension {
     }
 }
 
+/// How near a bound, as a fraction of the parameter's range, a value counts
+/// as on it: a swarm pressing on a wall stops there (the wall absorbs it),
+/// or hovers within a few thousandths of the range of it.
+pub const ON_BOUND_FRACTION: f64 = 0.01;
+
+/// Which end of a parameter's range.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bound {
+    Lower,
+    Upper,
+}
+
+impl Bound {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Bound::Lower => "lower",
+            Bound::Upper => "upper",
+        }
+    }
+}
+
+/// A continuous parameter on, or within [`ON_BOUND_FRACTION`] of the range
+/// of, one of its bounds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OnBound {
+    pub parameter: &'static str,
+    pub bound: Bound,
+    pub value: f64,
+    /// The bound's value.
+    pub limit: f64,
+}
+
+impl OnBound {
+    /// The finding and what to do about it, in a sentence.
+    pub fn advice(&self) -> String {
+        let (name, bound, value, limit) =
+            (self.parameter, self.bound.as_str(), self.value, self.limit);
+        let place = if value == limit {
+            format!("is on its {bound} bound")
+        } else {
+            format!(
+                "is within {} % of the range of its {bound} bound {limit:?}",
+                ON_BOUND_FRACTION * 100.0
+            )
+        };
+        let direction = match self.bound {
+            Bound::Lower => "lower",
+            Bound::Upper => "raise",
+        };
+        format!(
+            "{name} = {value:?} {place}: the optimum may lie outside the box; {direction} that bound of tuning.parameters.\"{name}\" (or say in the file why it is physical)"
+        )
+    }
+}
+
+/// Which bound `x` is on, or within `fraction` of the range of; the lower
+/// one if both are (a range narrower than twice the margin).
+pub fn bound_reached(x: f64, lower: f64, upper: f64, fraction: f64) -> Option<Bound> {
+    let margin = fraction * (upper - lower);
+    if x - lower <= margin {
+        Some(Bound::Lower)
+    } else if upper - x <= margin {
+        Some(Bound::Upper)
+    } else {
+        None
+    }
+}
+
 /// A parameter's value at a point, for records and summaries.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Value {
@@ -297,6 +365,30 @@ impl Space {
         s
     }
 
+    /// The continuous parameters of a point that are on (or within
+    /// `fraction` of the range of) a bound, in the order of the space.
+    /// Exponent pairs are choices from a list, so they have no bound to widen.
+    pub fn on_bounds(&self, x: &[f64], fraction: f64) -> Vec<OnBound> {
+        self.dimensions
+            .iter()
+            .zip(x)
+            .filter_map(|(d, &xi)| match d {
+                Dimension::Continuous { gain, lower, upper } => {
+                    bound_reached(xi, *lower, *upper, fraction).map(|bound| OnBound {
+                        parameter: gain.name(),
+                        bound,
+                        value: xi,
+                        limit: match bound {
+                            Bound::Lower => *lower,
+                            Bound::Upper => *upper,
+                        },
+                    })
+                }
+                Dimension::Discrete { .. } => None,
+            })
+            .collect()
+    }
+
     /// The point of the scenario's own gains, and whether it lies inside the
     /// space (a gain outside its bounds is clamped; an exponent pair not
     /// listed becomes the first listed pair).
@@ -326,5 +418,95 @@ impl Space {
             })
             .collect();
         (x, inside)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_on_or_within_the_margin_of_a_bound_is_reported() {
+        // (x, lower, upper, fraction, expected)
+        let table = [
+            (1.0, 1.0, 15.0, 0.01, Some(Bound::Lower)),
+            (20.0, 1.0, 20.0, 0.01, Some(Bound::Upper)),
+            (1.14, 1.0, 15.0, 0.01, Some(Bound::Lower)),
+            (1.15, 1.0, 15.0, 0.01, None),
+            (19.82, 1.0, 20.0, 0.01, Some(Bound::Upper)),
+            (19.8, 1.0, 20.0, 0.01, None),
+            (8.0, 1.0, 15.0, 0.01, None),
+            (-5.0, -10.0, 0.0, 0.01, None),
+            (-0.05, -10.0, 0.0, 0.01, Some(Bound::Upper)),
+            // Exactly on the bound counts even with no margin.
+            (1.0, 1.0, 2.0, 0.0, Some(Bound::Lower)),
+            (2.0, 1.0, 2.0, 0.0, Some(Bound::Upper)),
+            (1.5, 1.0, 2.0, 0.0, None),
+            // A margin wider than half the range: the lower bound wins.
+            (1.5, 1.0, 2.0, 0.6, Some(Bound::Lower)),
+        ];
+        for (x, lower, upper, fraction, expected) in table {
+            assert_eq!(
+                bound_reached(x, lower, upper, fraction),
+                expected,
+                "{x} in [{lower}, {upper}] at {fraction}"
+            );
+        }
+    }
+
+    #[test]
+    fn only_continuous_parameters_are_reported_in_the_order_of_the_space() {
+        let space = Space {
+            dimensions: vec![
+                Dimension::Continuous {
+                    gain: Gain::ObserverBeta0,
+                    lower: 1.0,
+                    upper: 15.0,
+                },
+                Dimension::Discrete {
+                    exponent: Exponent::SurfaceP1Q1,
+                    choices: vec![(3, 5), (5, 7)],
+                },
+                Dimension::Continuous {
+                    gain: Gain::ObserverK,
+                    lower: 1.0,
+                    upper: 10.0,
+                },
+                Dimension::Continuous {
+                    gain: Gain::SurfaceDelta,
+                    lower: 1.0,
+                    upper: 10.0,
+                },
+            ],
+        };
+        let found = space.on_bounds(&[1.0, 0.0, 5.0, 9.95], ON_BOUND_FRACTION);
+        assert_eq!(
+            found,
+            vec![
+                OnBound {
+                    parameter: "observer.beta0",
+                    bound: Bound::Lower,
+                    value: 1.0,
+                    limit: 1.0
+                },
+                OnBound {
+                    parameter: "surface.delta",
+                    bound: Bound::Upper,
+                    value: 9.95,
+                    limit: 10.0
+                },
+            ]
+        );
+        assert!(found[0].advice().contains("is on its lower bound"));
+        assert!(found[0]
+            .advice()
+            .contains("lower that bound of tuning.parameters.\"observer.beta0\""));
+        assert!(found[1]
+            .advice()
+            .contains("within 1 % of the range of its upper bound 10.0"));
+        assert!(found[1].advice().contains("raise"));
+        assert!(space
+            .on_bounds(&[5.0, 2.0, 5.0, 5.0], ON_BOUND_FRACTION)
+            .is_empty());
     }
 }

@@ -7,10 +7,13 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
+
 use nbeam_report::RunSummary;
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::exit::Exit;
 use nbeam_shared::Scenario;
+use nbeam_supervisor::inproc::lanes::{self, LANES};
 use nbeam_supervisor::inproc::{self, RunOutcome};
 use nbeam_supervisor::pipeline::handshake::HandshakeError;
 use nbeam_supervisor::pipeline::{self, PipelineOutcome, RunOptions};
@@ -55,6 +58,34 @@ pub fn inproc_trial(scenario: &Scenario) -> Trial {
         Ok(outcome) => Trial::Ran(record_of(&outcome)),
         Err(e) => Trial::Failed(format!("building the closed loop: {e}")),
     })
+}
+
+/// In-process runs on the rayon pool, [`LANES`] at a time side by side
+/// where they share their timing and disturbance (as the candidates of one
+/// campaign do); results in order. A lane run gives each trial its scalar
+/// result bit for bit, so this only changes how fast the trials come.
+pub fn inproc_trials(scenarios: &[Scenario]) -> Vec<Trial> {
+    scenarios
+        .par_chunks(LANES)
+        .flat_map_iter(lane_group_trials)
+        .collect()
+}
+
+/// A full, compatible group in lanes; anything else, or a group in which
+/// something failed or panicked, one by one, so that every trial gets its
+/// own verdict.
+fn lane_group_trials(group: &[Scenario]) -> Vec<Trial> {
+    let one_by_one = || group.iter().map(inproc_trial).collect();
+    let Ok(full) = <&[Scenario; LANES]>::try_from(group) else {
+        return one_by_one();
+    };
+    if !lanes::compatible(full) {
+        return one_by_one();
+    }
+    match catch_unwind(AssertUnwindSafe(|| lanes::run(full))) {
+        Ok(Ok(outcomes)) => outcomes.iter().map(|o| Trial::Ran(record_of(o))).collect(),
+        Ok(Err(_)) | Err(_) => one_by_one(),
+    }
 }
 
 /// The record of a completed pipeline run, from its summary. JSON has no

@@ -99,6 +99,11 @@ fn the_default_run_writes_history_best_and_summary() {
         s["baseline"]["cost"].as_f64().is_some(),
         "the baseline is costed"
     );
+    assert!(
+        s["best"]["on_bounds"].is_array(),
+        "the best's parameters on a bound, if any: {}",
+        s["best"]
+    );
     let params = s["best"]["params"].as_object().expect("params");
     assert!(params.contains_key("observer.k") && params.contains_key("surface.delta"));
 

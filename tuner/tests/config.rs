@@ -1,12 +1,15 @@
 //! The `[tuning]` section: parsing beside a strict scenario, and validation
 //! messages that name the key to fix.
 
+use nbeam_tuner::config::Aggregate;
 use nbeam_tuner::space::Dimension;
 use nbeam_tuner::{LoadError, TuningFile};
 
 const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
 const SCENARIO_72: &str = include_str!("../../configs/paper-7.2-tsmc-saturated.toml");
+const SCENARIO_73: &str = include_str!("../../configs/paper-7.3-adaptive.toml");
 const SCENARIO_74: &str = include_str!("../../configs/paper-7.4-smc.toml");
+const ROBUST_73: &str = include_str!("../../configs/tune-7.3-robust.toml");
 
 fn with_tuning(scenario: &str, tuning: &str) -> String {
     format!("{scenario}\n{tuning}")
@@ -281,4 +284,131 @@ fn dotted_tuning_keys_at_the_top_are_taken_out_too() {
     let file = TuningFile::from_toml_str(&text, "f.toml").expect("parses");
     assert_eq!(file.tuning.seed, 4);
     assert!(file.plan().is_ok());
+}
+
+#[test]
+fn the_robust_example_plans_sixty_cases_around_the_papers_scenario() {
+    let file = TuningFile::from_toml_str(ROBUST_73, "robust").expect("parses");
+    let plan = file.plan().expect("valid");
+    // The scenario part is the paper's 7.3 file but for its settling band
+    // (the file says why).
+    let mut paper = nbeam_shared::Scenario::from_toml_str(SCENARIO_73, "7.3").expect("7.3");
+    assert_eq!(paper.metrics.settling_band, 2e-5);
+    paper.metrics.settling_band = 0.5;
+    assert_eq!(file.scenario, paper);
+    assert_eq!(plan.cases.len(), 60);
+    let robust = plan.cases.robust().expect("robust");
+    assert_eq!(robust.aggregate, Aggregate::Worst);
+    assert_eq!((robust.first_seed, robust.seeds), (7, 20));
+    assert_eq!(robust.nominal_k1, 97.4);
+    assert!(
+        plan.to_string().contains("robust: worst of 60 cases"),
+        "{plan}"
+    );
+    assert!(
+        plan.space.point_of(&file.scenario).1,
+        "the paper's gains are inside"
+    );
+}
+
+#[test]
+fn robust_defaults_are_one_seed_the_models_k1_and_the_worst_case() {
+    let text = with_tuning(
+        SCENARIO_73,
+        "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.robust]\n",
+    );
+    let file = TuningFile::from_toml_str(&text, "t").expect("parses");
+    let plan = file.plan().expect("valid");
+    let robust = plan.cases.robust().expect("robust");
+    assert_eq!((robust.seeds, robust.k1.clone()), (1, None));
+    assert_eq!(robust.aggregate, Aggregate::Worst);
+    assert_eq!(plan.cases.len(), 1);
+    // Without the table, no robust cost at all.
+    let text = with_tuning(
+        SCENARIO_73,
+        "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n",
+    );
+    let plan = TuningFile::from_toml_str(&text, "t")
+        .expect("parses")
+        .plan()
+        .expect("valid");
+    assert!(plan.cases.robust().is_none());
+    assert_eq!(plan.cases.len(), 1);
+}
+
+#[test]
+fn robust_settings_are_checked_with_their_keys() {
+    let p = problems(&with_tuning(
+        SCENARIO_73,
+        r#"
+[tuning.parameters]
+"observer.k" = [1.0, 10.0]
+[tuning.robust]
+seeds = 0
+k1 = [94.8, nan, 94.8, 100.0]
+"#,
+    ));
+    has(&p, "tuning.robust.seeds", &["between 1 and 10000", "got 0"]);
+    has(&p, "tuning.robust.k1[1]", &["finite"]);
+    has(&p, "tuning.robust.k1[2]", &["94.8", "listed twice"]);
+    assert_eq!(p.len(), 3, "{p:#?}");
+
+    let p = problems(&with_tuning(
+        SCENARIO_73,
+        "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.robust]\nk1 = []\n",
+    ));
+    has(&p, "tuning.robust.k1", &["lists no value", "leave it out"]);
+    assert_eq!(p.len(), 1, "{p:#?}");
+}
+
+#[test]
+fn several_seeds_of_a_scenario_without_noise_are_refused() {
+    // 7.1 has no [plant.noise]: every seed would run the same trial.
+    let p = problems(&with_tuning(
+        SCENARIO_71,
+        "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.robust]\nseeds = 5\nk1 = [94.8, 100.0]\n",
+    ));
+    has(
+        &p,
+        "tuning.robust.seeds",
+        &["is 5", "no noise", "seeds = 1"],
+    );
+    assert_eq!(p.len(), 1, "{p:#?}");
+    // K1 values alone are a robust cost for it.
+    let text = with_tuning(
+        SCENARIO_71,
+        "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.robust]\nk1 = [94.8, 100.0]\naggregate = \"mean\"\n",
+    );
+    let plan = TuningFile::from_toml_str(&text, "t")
+        .expect("parses")
+        .plan()
+        .expect("valid");
+    assert_eq!(plan.cases.len(), 2);
+    assert_eq!(
+        plan.cases.robust().expect("robust").aggregate,
+        Aggregate::Mean
+    );
+}
+
+#[test]
+fn robust_typos_are_parse_errors_naming_the_key() {
+    for (table, words) in [
+        ("seed = 3", vec!["seed", "unknown field"]),
+        ("aggregate = \"median\"", vec!["median", "worst", "mean"]),
+        ("k1 = 97.4", vec!["k1"]),
+    ] {
+        let text = with_tuning(
+            SCENARIO_73,
+            &format!(
+                "[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.robust]\n{table}\n"
+            ),
+        );
+        let err = TuningFile::from_toml_str(&text, "f.toml").expect_err(table);
+        let msg = err.to_string();
+        assert!(matches!(err, LoadError::Parse { .. }), "{msg}");
+        assert!(msg.starts_with("f.toml: "), "{msg}");
+        for w in &words {
+            assert!(msg.contains(w), "{table}: {w} not in {msg}");
+        }
+    }
 }

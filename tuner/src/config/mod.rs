@@ -15,6 +15,7 @@ use nbeam_shared::config::ConfigError;
 use nbeam_shared::{Problem, Scenario};
 
 use crate::pso::{Inertia, Settings};
+use crate::robust::CaseSet;
 use crate::space::{Dimension, Exponent, Gain, Space};
 
 mod strip;
@@ -55,6 +56,9 @@ pub struct TuningConfig {
     pub discrete: BTreeMap<String, Vec<[u32; 2]>>,
     #[serde(default)]
     pub constraints: Constraints,
+    /// The cost over several noise draws and plant stiffnesses.
+    #[serde(default)]
+    pub robust: Option<RobustConfig>,
 }
 
 fn default_particles() -> u32 {
@@ -128,6 +132,45 @@ pub struct Constraints {
     pub uc_inf_max_from_scenario: bool,
 }
 
+/// `[tuning.robust]`: each candidate is costed on every case of
+/// (noise seeds × plant K1 values), and its cost is the worst or the mean.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobustConfig {
+    /// Noise seeds `plant.noise.seed`, `seed + 1`, ..., `seed + seeds - 1`.
+    #[serde(default = "default_robust_seeds")]
+    pub seeds: u32,
+    /// The plant's true `K1` values; left out, the model's own K1 only.
+    #[serde(default)]
+    pub k1: Option<Vec<f64>>,
+    #[serde(default)]
+    pub aggregate: Aggregate,
+}
+
+fn default_robust_seeds() -> u32 {
+    1
+}
+
+/// How the costs of a candidate's cases make its cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Aggregate {
+    /// The largest case cost.
+    #[default]
+    Worst,
+    /// The mean case cost, for a candidate that every case runs feasibly.
+    Mean,
+}
+
+impl Aggregate {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Aggregate::Worst => "worst",
+            Aggregate::Mean => "mean",
+        }
+    }
+}
+
 /// Why a tuning file cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
@@ -174,6 +217,9 @@ pub struct Plan {
     pub space: Space,
     pub constraints: Constraints,
     pub include_scenario: bool,
+    /// The cases every candidate runs: one, the scenario itself, unless
+    /// `[tuning.robust]` asks for more.
+    pub cases: CaseSet,
 }
 
 #[derive(Deserialize)]
@@ -223,6 +269,7 @@ impl TuningFile {
             space: t.space(),
             constraints: t.constraints,
             include_scenario: t.include_scenario,
+            cases: CaseSet::of(&self.scenario, t.robust.as_ref()),
         })
     }
 }
@@ -306,6 +353,9 @@ impl fmt::Display for Plan {
                         .join(", ")
                 )?,
             }
+        }
+        if let Some(robust) = self.cases.robust() {
+            write!(f, "; {robust}")?;
         }
         Ok(())
     }

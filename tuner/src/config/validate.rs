@@ -4,7 +4,7 @@
 use nbeam_shared::config::ControllerKind;
 use nbeam_shared::{Problem, Scenario};
 
-use super::{Constraints, InertiaSpec, TuningConfig, TuningFile};
+use super::{Constraints, InertiaSpec, RobustConfig, TuningConfig, TuningFile};
 use crate::space::{Exponent, Gain, EXPONENTS, GAINS};
 
 impl TuningFile {
@@ -20,8 +20,76 @@ impl TuningFile {
         for (name, choices) in &t.discrete {
             problems.extend(discrete_problems(&self.scenario, name, choices));
         }
+        if let Some(robust) = &t.robust {
+            problems.extend(robust_problems(&self.scenario, robust));
+        }
         problems
     }
+}
+
+/// The most noise seeds a robust cost may take.
+const MAX_ROBUST_SEEDS: u32 = 10_000;
+
+/// `[tuning.robust]`: a useful number of seeds and valid, distinct K1 values.
+fn robust_problems(scenario: &Scenario, r: &RobustConfig) -> Vec<Problem> {
+    let mut v = Problems::default();
+    if !(1..=MAX_ROBUST_SEEDS).contains(&r.seeds) {
+        v.push(
+            "tuning.robust.seeds",
+            format!(
+                "must be between 1 and {MAX_ROBUST_SEEDS} noise seeds (got {})",
+                r.seeds
+            ),
+        );
+    } else if r.seeds > 1 && !has_noise(scenario) {
+        v.push(
+            "tuning.robust.seeds",
+            format!(
+                "is {}, but the scenario has no noise (plant.noise.measurement_std and process_std are 0), so every seed runs the same trial; set seeds = 1 (or leave it out), or give the noise in [plant.noise]",
+                r.seeds
+            ),
+        );
+    }
+    if let Some(values) = &r.k1 {
+        v.0.extend(k1_problems(scenario, values));
+    }
+    v.0
+}
+
+fn has_noise(scenario: &Scenario) -> bool {
+    let n = &scenario.plant.noise;
+    n.measurement_std != 0.0 || n.process_std.iter().any(|&s| s != 0.0)
+}
+
+/// Each plant K1 must be a stiffness the scenario accepts, listed once.
+fn k1_problems(scenario: &Scenario, values: &[f64]) -> Vec<Problem> {
+    let mut v = Problems::default();
+    if values.is_empty() {
+        v.push(
+            "tuning.robust.k1",
+            "lists no value; give the plant K1 values to cost, e.g. [94.8, 97.4, 100.0], or leave it out to keep the model's K1".to_string(),
+        );
+    }
+    for (i, &k1) in values.iter().enumerate() {
+        let key = format!("tuning.robust.k1[{i}]");
+        if !k1.is_finite() {
+            v.push(&key, format!("must be a finite number (got {k1})"));
+        } else if values[..i].contains(&k1) {
+            v.push(&key, format!("{k1} is listed twice; remove the repeat"));
+        } else {
+            let case = crate::robust::Case {
+                noise_seed: scenario.plant.noise.seed,
+                k1: Some(k1),
+            };
+            for p in crate::robust::expand(scenario, &case).validate() {
+                v.push(
+                    &key,
+                    format!("K1 = {k1} makes {} invalid: {}", p.key, p.rule),
+                );
+            }
+        }
+    }
+    v.0
 }
 
 impl TuningConfig {

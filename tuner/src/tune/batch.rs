@@ -1,11 +1,9 @@
-//! Running a generation's trials: on the rayon pool in-process, or as
-//! whole pipelines a few at a time.
+//! Running a generation's trials: on the rayon pool in-process (in lanes,
+//! see [`trial::inproc_trials`]), or as whole pipelines a few at a time.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-
-use rayon::prelude::*;
 
 use nbeam_shared::Scenario;
 
@@ -20,7 +18,7 @@ pub(super) fn run_batch(
     scenarios: &[Scenario],
 ) -> Vec<Trial> {
     match options.mode {
-        TrialMode::Inproc => scenarios.par_iter().map(trial::inproc_trial).collect(),
+        TrialMode::Inproc => trial::inproc_trials(scenarios),
         TrialMode::Pipeline { jobs } => run_pipelines(
             jobs,
             &options.dir.join("trials"),

@@ -11,6 +11,7 @@ use nbeam_shared::Scenario;
 use crate::config::{Plan, TuningFile};
 use crate::cost::{CostModel, Evaluation, Status, Trial};
 use crate::pso::{self, StopReason};
+use crate::robust::Spread;
 use crate::space::{Dimension, Value};
 
 mod batch;
@@ -54,7 +55,11 @@ pub struct TrialRow {
     pub particle: usize,
     pub position: Vec<f64>,
     pub values: Vec<Value>,
+    /// Over its cases with `[tuning.robust]`: the law's cost, the worst
+    /// case's status (see [`crate::robust::aggregate`]).
     pub evaluation: Evaluation,
+    /// The spread over the cases, with `[tuning.robust]`.
+    pub robust: Option<Spread>,
 }
 
 /// What the observer is told as the tuning goes.
@@ -86,8 +91,11 @@ pub struct Report {
     pub history: Vec<TrialRow>,
     pub best: Option<TrialRow>,
     pub generations: u32,
-    /// Trials of the swarm (the baseline not included).
+    /// Candidates the swarm costed (the baseline not included); each ran
+    /// one trial per case.
     pub trials: u64,
+    /// Trials per candidate: the cases of `[tuning.robust]`, or 1.
+    pub cases: usize,
     pub stop: StopReason,
     /// The scenario's own gains lie inside the search space.
     pub scenario_inside: bool,
@@ -96,10 +104,20 @@ pub struct Report {
 }
 
 impl Report {
-    /// Every trial run, the baseline included, per second of the whole tuning.
+    /// Every candidate costed, the baseline included, per second of the
+    /// whole tuning.
     pub fn trials_per_second(&self) -> f64 {
         let n = self.trials + u64::from(self.baseline.is_some());
         n as f64 / self.wall_s.max(1e-9)
+    }
+
+    /// Closed-loop runs: every case of every candidate, the baseline included.
+    pub fn runs(&self) -> u64 {
+        (self.trials + u64::from(self.baseline.is_some())) * self.cases as u64
+    }
+
+    pub fn runs_per_second(&self) -> f64 {
+        self.runs() as f64 / self.wall_s.max(1e-9)
     }
 
     pub fn failed_trials(&self) -> usize {
@@ -154,6 +172,7 @@ pub fn tune(
             best: None,
             generations: 0,
             trials: 0,
+            cases: plan.cases.len(),
             stop: StopReason::Aborted,
             scenario_inside,
             cost_model: model,
@@ -181,6 +200,7 @@ pub fn tune(
         best: found.best,
         generations: outcome.generations,
         trials: outcome.trials,
+        cases: plan.cases.len(),
         stop: outcome.stop,
         scenario_inside,
         cost_model: model,
@@ -188,8 +208,8 @@ pub fn tune(
     })
 }
 
-/// The trial of the scenario's own gains, costed (`None` if it was
-/// interrupted), and the cost model of the search, which it completes.
+/// The trials of the scenario's own gains, costed (`None` if interrupted),
+/// and the cost model of the search, which they complete.
 fn run_baseline(
     base: &Scenario,
     plan: &Plan,
@@ -198,29 +218,42 @@ fn run_baseline(
 ) -> Result<(Option<TrialRow>, CostModel), TuneError> {
     let trials = run_batch(
         options,
-        &["baseline".to_string()],
-        std::slice::from_ref(base),
+        &plan.cases.labels("baseline"),
+        &plan.cases.scenarios(base),
     );
     check_pipeline_runs(&options.mode, "baseline", &trials)?;
     let mut model = CostModel::new(base, &plan.constraints);
     if plan.constraints.uc_inf_max_from_scenario {
-        // The baseline sets the limit, which it meets by construction; a
-        // baseline without a finite peak leaves the search unconstrained.
-        if let Some(Trial::Ran(r)) = trials.first() {
-            model.uc_inf_max = Some(r.uc_inf).filter(|u| u.is_finite() && *u > 0.0);
-        }
+        // The baseline sets the limit, which it meets by construction (in
+        // every case: the limit is its largest peak); a baseline without a
+        // finite peak in every case leaves the search unconstrained.
+        model.uc_inf_max = largest_peak(&trials);
     }
-    let row = trials
-        .first()
-        .and_then(|t| model.evaluate(t))
-        .map(|evaluation| TrialRow {
+    let row = plan
+        .cases
+        .cost(&model, &trials)
+        .map(|(evaluation, robust)| TrialRow {
             generation: None,
             particle: 0,
             position: point.to_vec(),
             values: values_of(plan, base),
             evaluation,
+            robust,
         });
     Ok((row, model))
+}
+
+/// The largest `‖u_c‖∞` of the trials, if every one ran to a finite,
+/// positive peak.
+fn largest_peak(trials: &[Trial]) -> Option<f64> {
+    let peaks = trials
+        .iter()
+        .map(|t| match t {
+            Trial::Ran(r) => Some(r.uc_inf).filter(|u| u.is_finite() && *u > 0.0),
+            _ => None,
+        })
+        .collect::<Option<Vec<f64>>>()?;
+    peaks.into_iter().reduce(f64::max)
 }
 
 /// A batch of pipeline trials that all failed to run means the pipeline
@@ -314,10 +347,15 @@ impl Search<'_> {
     /// Cost one generation's positions; `None` abandons the search (a trial
     /// was interrupted, or the pipeline cannot run).
     fn evaluate(&self, found: &mut Found, g: u32, xs: &[Vec<f64>]) -> Option<Vec<f64>> {
-        let labels: Vec<String> = (0..xs.len()).map(|i| format!("g{g:04}-p{i:04}")).collect();
+        let cases = &self.plan.cases;
+        // Every case of every particle in one batch, so that all the
+        // workers stay busy until the generation's last trial.
+        let labels: Vec<String> = (0..xs.len())
+            .flat_map(|i| cases.labels(&format!("g{g:04}-p{i:04}")))
+            .collect();
         let scenarios: Vec<Scenario> = xs
             .iter()
-            .map(|x| self.plan.space.apply(self.base, x))
+            .flat_map(|x| cases.scenarios(&self.plan.space.apply(self.base, x)))
             .collect();
         let trials = run_batch(self.options, &labels, &scenarios);
         if let Err(e) = check_pipeline_runs(&self.options.mode, &g.to_string(), &trials) {
@@ -330,18 +368,22 @@ impl Search<'_> {
         Some(costs)
     }
 
-    /// The costed rows of a generation; `None` if a trial was interrupted.
+    /// The costed rows of a generation, from its trials in particle then
+    /// case order; `None` if a trial was interrupted.
     fn rows(&self, g: u32, xs: &[Vec<f64>], trials: &[Trial]) -> Option<Vec<TrialRow>> {
+        let per_candidate = self.plan.cases.len().max(1);
         xs.iter()
-            .zip(trials)
+            .zip(trials.chunks(per_candidate))
             .enumerate()
             .map(|(i, (x, t))| {
+                let (evaluation, robust) = self.plan.cases.cost(self.model, t)?;
                 Some(TrialRow {
                     generation: Some(g),
                     particle: i,
                     position: x.clone(),
                     values: self.plan.space.values(x),
-                    evaluation: self.model.evaluate(t)?,
+                    evaluation,
+                    robust,
                 })
             })
             .collect()

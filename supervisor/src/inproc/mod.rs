@@ -1,13 +1,17 @@
 //! The closed loop in one process: plant → estimator → controller at period
 //! `Ts`, in the order the pipeline uses (measurement k, estimate k, command k
-//! applied over `[t_k, t_{k+1})`). A step allocates nothing.
+//! applied over `[t_k, t_{k+1})`). A step allocates nothing. [`lanes`] runs
+//! several trials of one scenario side by side with the same bits.
+
+pub mod lanes;
 
 use nbeam_controller::{Controller, ControllerCounters, MissingSection};
 use nbeam_estimator::{Estimator, MissingEkfSection};
 use nbeam_logger::{Metrics, MetricsAccumulator, MetricsSpec};
-use nbeam_plant::simulated::PlantCounters;
-use nbeam_plant::SimulatedPlant;
-use nbeam_shared::record::{CommandOut, EstimateOut, StepRecord};
+use nbeam_plant::dynamics::integrate_period;
+use nbeam_plant::simulated::{PlantCounters, Truth};
+use nbeam_plant::{Applied, SimulatedPlant};
+use nbeam_shared::record::{CommandOut, EstimateOut, MeasurementIn, StepRecord};
 use nbeam_shared::{Coefficients, Scenario, TrajectoryDigest};
 
 /// A scenario whose stages could not be built.
@@ -17,6 +21,16 @@ pub enum BuildError {
     Controller(#[from] MissingSection),
     #[error(transparent)]
     Estimator(#[from] MissingEkfSection),
+}
+
+/// What a period decided before its integration.
+#[derive(Clone, Copy, Debug)]
+struct Period {
+    measurement: MeasurementIn,
+    truth: Truth,
+    estimate: EstimateOut,
+    command: CommandOut,
+    applied: Applied,
 }
 
 /// The three stages wired together, with the metrics fed as it goes.
@@ -51,27 +65,61 @@ impl ClosedLoop {
     /// One control period.
     #[inline]
     pub fn step(&mut self) -> StepRecord {
+        let period = self.decide();
+        let (c, x) = (*self.plant.coefficients(), self.plant.state());
+        let (ts, n) = (self.plant.ts(), self.plant.substeps());
+        let u = period.applied.u;
+        let x = integrate_period(&c, x, ts, n, u, self.plant.period_disturbance());
+        self.conclude(period, x)
+    }
+
+    /// The period up to the integration: measurement, estimate, command and
+    /// the input the plant applies.
+    #[inline]
+    fn decide(&mut self) -> Period {
         let (measurement, truth) = self.plant.measure();
         let estimate = self.estimator.step(&measurement);
         let command = self.controller.step(&estimate);
-        let applied = self.plant.advance(command.u);
+        let applied = self.plant.limit(command.u);
+        Period {
+            measurement,
+            truth,
+            estimate,
+            command,
+            applied,
+        }
+    }
+
+    /// The period after the integration to `x`: the plant moves on and the
+    /// record is fed to the metrics and the digest.
+    #[inline]
+    fn conclude(&mut self, p: Period, x: [f64; 2]) -> StepRecord {
+        let record = self.conclude_undigested(p, x);
+        self.metrics.digest_mut().push(&record);
+        record
+    }
+
+    /// [`ClosedLoop::conclude`] but for the digest.
+    #[inline]
+    fn conclude_undigested(&mut self, p: Period, x: [f64; 2]) -> StepRecord {
+        self.plant.complete(x, p.applied);
         let record = StepRecord {
-            seq: measurement.seq,
-            t: measurement.t,
-            x: truth.x,
-            d: truth.d,
-            y: measurement.y,
-            x_hat: estimate.x_hat,
-            k1_hat: estimate.k1_hat,
-            u_c: command.u,
-            u: applied.u,
-            d_hat: command.d_hat,
-            s: command.s,
-            s2: command.s2,
+            seq: p.measurement.seq,
+            t: p.measurement.t,
+            x: p.truth.x,
+            d: p.truth.d,
+            y: p.measurement.y,
+            x_hat: p.estimate.x_hat,
+            k1_hat: p.estimate.k1_hat,
+            u_c: p.command.u,
+            u: p.applied.u,
+            d_hat: p.command.d_hat,
+            s: p.command.s,
+            s2: p.command.s2,
         };
-        self.metrics.push(&record);
-        self.last_estimate = estimate;
-        self.last_command = command;
+        self.metrics.push_except_digest(&record);
+        self.last_estimate = p.estimate;
+        self.last_command = p.command;
         record
     }
 
