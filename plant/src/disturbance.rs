@@ -12,9 +12,10 @@ use std::sync::{Arc, Mutex};
 
 use nbeam_shared::config::{DisturbanceShape, DisturbanceTerm};
 
-/// Tables larger than this many values (32 MiB) are not built; such long
-/// runs evaluate `d(t)` directly.
-pub const MAX_TABLE_VALUES: usize = 4 << 20;
+/// Tables larger than this many values (8 MiB: 50 s at 1 kHz with 10
+/// substeps) are not built, so that a long run's plant process stays small;
+/// such runs evaluate `d(t)` directly, with the same bits.
+pub const MAX_TABLE_VALUES: usize = 1 << 20;
 
 /// How many tables the process keeps for reuse.
 const CACHED_TABLES: usize = 4;
@@ -127,6 +128,11 @@ impl Disturbance {
         let mut d = Disturbance::new(terms);
         d.table = shared_table(&d, grid);
         d
+    }
+
+    /// No terms: `d(t) = 0` (positive zero, the empty sum) everywhere.
+    pub fn is_zero(&self) -> bool {
+        self.terms.is_empty()
     }
 
     pub fn is_tabulated(&self) -> bool {

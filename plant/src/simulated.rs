@@ -136,6 +136,8 @@ impl SimulatedPlant {
         let t = self.time();
         match self.disturbance.table_period(self.k) {
             Some(d) => d,
+            // The scratch starts as zeros, which is `d` without terms.
+            None if self.disturbance.is_zero() => &self.scratch,
             None => {
                 let (ts, n) = (self.ts, self.substeps);
                 self.disturbance.fill_period(t, ts, n, &mut self.scratch);

@@ -71,19 +71,23 @@ pub fn inproc_trials(scenarios: &[Scenario]) -> Vec<Trial> {
         .collect()
 }
 
-/// A full, compatible group in lanes; anything else, or a group in which
-/// something failed or panicked, one by one, so that every trial gets its
-/// own verdict.
+/// A compatible group of at least half the lanes runs in lanes (a short
+/// group filled with copies of its last trial, whose results are dropped:
+/// eight lanes cost about three scalar trials, however many carry work);
+/// a smaller group, or one in which something failed or panicked, runs one
+/// by one, so that every trial gets its own verdict.
 fn lane_group_trials(group: &[Scenario]) -> Vec<Trial> {
     let one_by_one = || group.iter().map(inproc_trial).collect();
-    let Ok(full) = <&[Scenario; LANES]>::try_from(group) else {
-        return one_by_one();
-    };
-    if !lanes::compatible(full) {
+    if group.len() < LANES / 2 || !lanes::compatible(group) {
         return one_by_one();
     }
-    match catch_unwind(AssertUnwindSafe(|| lanes::run(full))) {
-        Ok(Ok(outcomes)) => outcomes.iter().map(|o| Trial::Ran(record_of(o))).collect(),
+    let last = group.len() - 1;
+    let filled: [Scenario; LANES] = std::array::from_fn(|i| group[i.min(last)].clone());
+    match catch_unwind(AssertUnwindSafe(|| lanes::run(&filled))) {
+        Ok(Ok(outcomes)) => outcomes[..group.len()]
+            .iter()
+            .map(|o| Trial::Ran(record_of(o)))
+            .collect(),
         Ok(Err(_)) | Err(_) => one_by_one(),
     }
 }

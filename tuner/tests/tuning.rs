@@ -184,3 +184,26 @@ fn the_stop_flag_ends_the_tuning_after_the_current_generation() {
     assert!(report.interrupted());
     assert!(report.best.is_some());
 }
+
+/// Trials in lanes (full groups, a short group filled up, a group too small
+/// for lanes) give each trial exactly its one-by-one result.
+#[test]
+fn trials_in_lanes_are_the_trials_one_by_one() {
+    let (file, _) = example(1, 1, 1);
+    for n in [8 + 5, 2, 16] {
+        let scenarios: Vec<Scenario> = (0..n)
+            .map(|i| {
+                let mut s = file.scenario.clone();
+                let obs = s.controller.observer.as_mut().expect("7.1 has an observer");
+                obs.k = 1.0 + 0.7 * i as f64;
+                s
+            })
+            .collect();
+        let together = trial::inproc_trials(&scenarios);
+        assert_eq!(together.len(), n);
+        for (i, (s, t)) in scenarios.iter().zip(&together).enumerate() {
+            assert!(matches!(t, Trial::Ran(_)), "{n} trials, trial {i}: {t:?}");
+            assert_eq!(t, &trial::inproc_trial(s), "{n} trials, trial {i}");
+        }
+    }
+}

@@ -381,7 +381,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
         &out,
         &json!({"machine": machine(), "repeat": args.repeat, "scenarios": rows}),
     )?;
-    eprintln!("wrote {}", out.display());
     Ok(())
 }
 
