@@ -1,6 +1,10 @@
 //! Robust tuning: the cases a candidate runs, and a cost that is the worst
 //! of them, the same on every run; and the box's bounds in the summary.
 
+mod common;
+
+use common::{history_lines, in_pool, run};
+
 use nbeam_shared::config::EstimatorKind;
 use nbeam_shared::Scenario;
 use nbeam_supervisor::inproc::ClosedLoop;
@@ -8,7 +12,7 @@ use nbeam_tuner::config::Aggregate;
 use nbeam_tuner::cost::CostModel;
 use nbeam_tuner::output::{self, RunInfo, ROBUST_COLUMNS};
 use nbeam_tuner::robust::{expand, Case};
-use nbeam_tuner::tune::{Options, Report, TrialMode};
+use nbeam_tuner::tune::{Report, TrialMode};
 use nbeam_tuner::{trial, Plan, TuningFile};
 
 const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
@@ -22,24 +26,6 @@ fn planned(text: &str) -> (TuningFile, Plan) {
     let file = TuningFile::from_toml_str(text, "test.toml").expect("parses");
     let plan = file.plan().expect("valid");
     (file, plan)
-}
-
-fn run(file: &TuningFile, plan: &Plan) -> Report {
-    let options = Options {
-        mode: TrialMode::Inproc,
-        dir: std::env::temp_dir(),
-        keep_trials: false,
-        stop: None,
-    };
-    nbeam_tuner::tune(file, plan, &options, &mut |_| {}).expect("tunes")
-}
-
-fn in_pool(threads: usize, file: &TuningFile, plan: &Plan) -> Report {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("pool")
-        .install(|| run(file, plan))
 }
 
 /// 7.3 shortened to `duration` s, with a small robust search.
@@ -230,12 +216,7 @@ fn a_robust_tuning_is_the_same_on_every_run_whatever_the_thread_count() {
     assert_eq!(b.history, c.history);
     assert_eq!(a.baseline, b.baseline);
     assert_eq!(a.best, b.best);
-    let lines = |r: &Report| {
-        r.history
-            .iter()
-            .map(output::history_line)
-            .collect::<Vec<_>>()
-    };
+    let lines = history_lines;
     assert_eq!(lines(&a), lines(&b));
     // history.csv carries each candidate's spread in the robust columns.
     let header = output::history_header(&plan);

@@ -1,10 +1,14 @@
 //! The tuner on the paper's 7.1 scenario, in-process.
 
+mod common;
+
+use common::{history_lines, in_pool, run};
+
 use nbeam_shared::Scenario;
 use nbeam_tuner::cost::{CostModel, Status, Trial};
 use nbeam_tuner::output;
 use nbeam_tuner::space::Gain;
-use nbeam_tuner::tune::{Event, Options, Report, TrialMode};
+use nbeam_tuner::tune::{Event, Options, TrialMode};
 use nbeam_tuner::{trial, Plan, TuningFile};
 
 fn example(particles: u32, generations: u32, seed: u64) -> (TuningFile, Plan) {
@@ -15,16 +19,6 @@ fn example(particles: u32, generations: u32, seed: u64) -> (TuningFile, Plan) {
     file.tuning.include_scenario = true;
     let plan = file.plan().expect("valid");
     (file, plan)
-}
-
-fn run(file: &TuningFile, plan: &Plan) -> Report {
-    let options = Options {
-        mode: TrialMode::Inproc,
-        dir: std::env::temp_dir(),
-        keep_trials: false,
-        stop: None,
-    };
-    nbeam_tuner::tune(file, plan, &options, &mut |_| {}).expect("tunes")
 }
 
 #[test]
@@ -89,14 +83,6 @@ fn tuning_7_1_never_does_worse_than_the_papers_gains() {
     );
 }
 
-fn in_pool(threads: usize, file: &TuningFile, plan: &Plan) -> Report {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .expect("pool")
-        .install(|| run(file, plan))
-}
-
 #[test]
 fn a_seed_reproduces_the_tuning_whatever_the_thread_count() {
     let (mut file, _) = example(6, 3, 11);
@@ -106,12 +92,7 @@ fn a_seed_reproduces_the_tuning_whatever_the_thread_count() {
     let b = in_pool(2, &file, &plan);
     assert_eq!(a.history, b.history);
     assert_eq!(a.best, b.best);
-    let csv = |r: &Report| {
-        r.history
-            .iter()
-            .map(output::history_line)
-            .collect::<Vec<_>>()
-    };
+    let csv = history_lines;
     assert_eq!(csv(&a), csv(&b));
     let (mut other, _) = example(6, 3, 12);
     other.scenario.timing.duration = 4.0;
