@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 
 use nbeam_shared::config::{DisturbanceShape, DisturbanceTerm};
 
-/// Tables larger than this many values (8 MiB: 50 s at 1 kHz with 10
+/// Tables larger than this many values (8 MiB: 49.9 s at 1 kHz with 10
 /// substeps) are not built, so that a long run's plant process stays small;
 /// such runs evaluate `d(t)` directly, with the same bits.
 pub const MAX_TABLE_VALUES: usize = 1 << 20;
@@ -65,7 +65,9 @@ impl DisturbanceTable {
     }
 
     fn is_for(&self, terms: &[DisturbanceTerm], grid: Grid) -> bool {
-        self.grid == grid && self.terms == terms
+        self.grid.ts.to_bits() == grid.ts.to_bits()
+            && (self.grid.substeps, self.grid.periods) == (grid.substeps, grid.periods)
+            && same_terms(&self.terms, terms)
     }
 
     /// The values of period `k`, if the table reaches it.
@@ -73,22 +75,37 @@ impl DisturbanceTable {
     fn period(&self, k: u64) -> Option<&[f64]> {
         let n = self.grid.per_period();
         let start = usize::try_from(k).ok()?.checked_mul(n)?;
-        self.values.get(start..start + n)
+        self.values.get(start..start.checked_add(n)?)
     }
 }
 
-/// The tables built so far in this process, newest last.
-static TABLES: Mutex<Vec<Arc<DisturbanceTable>>> = Mutex::new(Vec::new());
+/// Whether two lists of terms give the same `d(t)` bit for bit: the same
+/// shapes and the same bits of every amplitude and frequency (`==` on
+/// `f64` would take `-0.0` for `0.0`).
+pub fn same_terms(a: &[DisturbanceTerm], b: &[DisturbanceTerm]) -> bool {
+    a.len() == b.len()
+        && a.iter().zip(b).all(|(a, b)| {
+            a.shape == b.shape
+                && a.amplitude.to_bits() == b.amplitude.to_bits()
+                && a.omega.to_bits() == b.omega.to_bits()
+        })
+}
 
-/// The table of `d` on `grid`, built on first use and shared after; `None`
-/// when it would be larger than [`MAX_TABLE_VALUES`].
-fn shared_table(d: &Disturbance, grid: Grid) -> Option<Arc<DisturbanceTable>> {
+/// The tables built so far, newest last.
+type Cache = Mutex<Vec<Arc<DisturbanceTable>>>;
+
+/// This process's tables.
+static TABLES: Cache = Mutex::new(Vec::new());
+
+/// The table of `d` on `grid` in `cache`, built on first use and shared
+/// after; `None` when it would be larger than [`MAX_TABLE_VALUES`].
+fn shared_table(cache: &Cache, d: &Disturbance, grid: Grid) -> Option<Arc<DisturbanceTable>> {
     if grid.values()? > MAX_TABLE_VALUES || d.terms.is_empty() {
         return None;
     }
     // A poisoned lock only means another thread panicked while it held it;
     // the tables are immutable once pushed, so the list is still sound.
-    let mut tables = TABLES.lock().unwrap_or_else(|e| e.into_inner());
+    let mut tables = cache.lock().unwrap_or_else(|e| e.into_inner());
     if let Some(t) = tables.iter().find(|t| t.is_for(&d.terms, grid)) {
         return Some(Arc::clone(t));
     }
@@ -108,7 +125,7 @@ pub struct Disturbance {
 
 impl PartialEq for Disturbance {
     fn eq(&self, other: &Self) -> bool {
-        self.terms == other.terms
+        same_terms(&self.terms, &other.terms)
     }
 }
 
@@ -126,11 +143,11 @@ impl Disturbance {
     /// too large. The values are the same either way.
     pub fn tabulated(terms: &[DisturbanceTerm], grid: Grid) -> Disturbance {
         let mut d = Disturbance::new(terms);
-        d.table = shared_table(&d, grid);
+        d.table = shared_table(&TABLES, &d, grid);
         d
     }
 
-    /// No terms: `d(t) = 0` (positive zero, the empty sum) everywhere.
+    /// No terms: `d(t)` is the empty sum everywhere (which is `-0.0`).
     pub fn is_zero(&self) -> bool {
         self.terms.is_empty()
     }
@@ -203,6 +220,30 @@ mod tests {
         assert_eq!(Disturbance::default().at(1.0), 0.0);
     }
 
+    /// `d` where RK4 samples a period, written out as the integrator once
+    /// evaluated it inline: the start, then each substep's midpoint and end.
+    fn rk4_points(d: &Disturbance, t: f64, ts: f64, substeps: u32) -> Vec<f64> {
+        let h = ts / f64::from(substeps);
+        let mut v = vec![d.at(t)];
+        for i in 0..substeps {
+            let start = t + f64::from(i) * h;
+            v.push(d.at(start + 0.5 * h));
+            v.push(d.at(t + f64::from(i + 1) * h));
+        }
+        v
+    }
+
+    #[test]
+    fn fill_period_samples_the_rk4_points() {
+        let d = Disturbance::new(&paper_terms(2.0, 0.3));
+        for (t, substeps) in [(0.0, 1), (0.731, 10), (12.5, 7)] {
+            let mut got = vec![0.0; 1 + 2 * substeps as usize];
+            d.fill_period(t, 1e-3, substeps, &mut got);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&rk4_points(&d, t, 1e-3, substeps)));
+        }
+    }
+
     fn paper_terms(amplitude: f64, omega: f64) -> [DisturbanceTerm; 2] {
         [
             DisturbanceTerm {
@@ -232,9 +273,8 @@ mod tests {
             let table = Disturbance::tabulated(&terms, grid);
             proptest::prop_assert!(table.is_tabulated());
             let direct = Disturbance::new(&terms);
-            let mut expected = vec![0.0; grid.per_period()];
             for k in 0..periods {
-                direct.fill_period(k as f64 * ts, ts, substeps, &mut expected);
+                let expected = rk4_points(&direct, k as f64 * ts, ts, substeps);
                 let got = table.table_period(k).expect("inside the table");
                 proptest::prop_assert_eq!(
                     got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
@@ -253,20 +293,25 @@ mod tests {
             substeps: 10,
             periods: 1000,
         };
-        let (a, b) = (
-            Disturbance::tabulated(&terms, grid),
-            Disturbance::tabulated(&terms, grid),
-        );
-        let (ta, tb) = (a.table.expect("table"), b.table.expect("table"));
+        // A cache of its own: the process's is shared with concurrent tests.
+        let cache = Cache::default();
+        let d = Disturbance::new(&terms);
+        let ta = shared_table(&cache, &d, grid).expect("table");
+        let tb = shared_table(&cache, &d, grid).expect("table");
         assert!(Arc::ptr_eq(&ta, &tb));
-        let other = Disturbance::tabulated(
-            &terms,
-            Grid {
-                substeps: 5,
-                ..grid
-            },
-        );
-        assert!(!Arc::ptr_eq(&ta, &other.table.expect("table")));
+        let five = Grid {
+            substeps: 5,
+            ..grid
+        };
+        let other = shared_table(&cache, &d, five).expect("table");
+        assert!(!Arc::ptr_eq(&ta, &other));
+        // -0.0 and 0.0 are equal as numbers, not as bits.
+        let negated = shared_table(&cache, &Disturbance::new(&paper_terms(-0.0, 0.3)), grid);
+        let zero = shared_table(&cache, &Disturbance::new(&paper_terms(0.0, 0.3)), grid);
+        assert!(!Arc::ptr_eq(
+            &negated.expect("table"),
+            &zero.expect("table")
+        ));
         let huge = Grid {
             periods: (MAX_TABLE_VALUES / 21 + 1) as u64,
             ..grid

@@ -78,6 +78,8 @@ impl SimulatedPlant {
         disturbance: Disturbance,
     ) -> SimulatedPlant {
         let p = &scenario.plant;
+        let mut scratch = vec![0.0; 1 + 2 * p.substeps as usize];
+        disturbance.fill_period(0.0, scenario.timing.ts, p.substeps, &mut scratch);
         SimulatedPlant {
             coefficients,
             disturbance,
@@ -90,7 +92,7 @@ impl SimulatedPlant {
             x: p.x0,
             u_applied_prev: 0.0,
             counters: PlantCounters::default(),
-            scratch: vec![0.0; 1 + 2 * p.substeps as usize],
+            scratch,
         }
     }
 
@@ -136,7 +138,7 @@ impl SimulatedPlant {
         let t = self.time();
         match self.disturbance.table_period(self.k) {
             Some(d) => d,
-            // The scratch starts as zeros, which is `d` without terms.
+            // Without terms the scratch was filled once, at construction.
             None if self.disturbance.is_zero() => &self.scratch,
             None => {
                 let (ts, n) = (self.ts, self.substeps);

@@ -2,7 +2,7 @@
 //! of every logged value, so two runs with equal digests took bit-identical
 //! paths. It is a fingerprint for equality, not a cryptographic hash.
 
-use crate::record::StepRecord;
+use crate::record::{StepRecord, DIGEST_FIELDS};
 
 const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
 const PRIME: u64 = 0x0000_0100_0000_01b3;
@@ -12,7 +12,7 @@ pub struct TrajectoryDigest(u64);
 
 /// The 64-bit words a record contributes, in order: `seq`, then the bit
 /// patterns of its values; each word goes in as its little-endian bytes.
-const WORDS: usize = 14;
+const WORDS: usize = 1 + DIGEST_FIELDS;
 
 #[inline]
 fn words(record: &StepRecord) -> [u64; WORDS] {

@@ -49,6 +49,9 @@ pub struct CommandOut {
     pub flags: u32,
 }
 
+/// How many values of a record the trajectory digest takes.
+pub const DIGEST_FIELDS: usize = 13;
+
 /// One control period as logged: truth at `t_k` (NaN where no truth exists,
 /// e.g. with a real actuator), the measurement, the estimate, and the command.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -71,7 +74,7 @@ pub struct StepRecord {
 
 impl StepRecord {
     /// Every value that the trajectory digest covers, in a fixed order.
-    pub fn digest_fields(&self) -> [f64; 13] {
+    pub fn digest_fields(&self) -> [f64; DIGEST_FIELDS] {
         [
             self.t,
             self.x[0],

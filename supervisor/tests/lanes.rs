@@ -12,13 +12,20 @@ use nbeam_supervisor::inproc::{self, RunOutcome};
 
 const PAPER_NAMES: [&str; 4] = ["tsmc", "tsmc_saturated", "adaptive", "smc"];
 
-/// Lane `i` of a campaign: another plant stiffness, noise seed and gain.
+/// Lane `i` of a campaign: another plant stiffness, noise (a seed, and a
+/// measurement noise where the scenario has none) and gain.
 fn variant(base: &Scenario, i: usize) -> Scenario {
     let mut s = base.clone();
     s.model.k1 = Some([94.8, 97.4, 100.0, 96.1][i % 4] + 0.01 * (i / 4) as f64);
     s.plant.noise.seed += i as u64;
+    if s.plant.noise.measurement_std == 0.0 {
+        s.plant.noise.measurement_std = 1e-6 * i as f64;
+    }
     if let Some(o) = s.controller.observer.as_mut() {
         o.k *= 1.0 + 0.1 * i as f64;
+    }
+    if let Some(g) = s.controller.smc.as_mut() {
+        g.upsilon *= 1.0 + 0.05 * i as f64;
     }
     s
 }
@@ -82,36 +89,46 @@ fn lanes_refuse_scenarios_that_do_not_share_timing_and_disturbance() {
     assert!(lanes::compatible(&[base.clone(), variant(&base, 1)]));
 }
 
-#[test]
-fn the_tabulated_disturbance_gives_the_direct_plant_bit_for_bit() {
-    for name in PAPER_NAMES {
-        let s = paper(name);
-        let c = s.model.coefficients();
-        let mut tabulated = SimulatedPlant::new(&s, c);
-        let direct = Disturbance::new(&s.plant.disturbance);
-        let mut direct = SimulatedPlant::with_disturbance(&s, c, direct);
-        // Past the end of the table too, where the plant evaluates d(t).
-        for k in 0..s.timing.steps() + 50 {
-            let (a, b) = (tabulated.measure(), direct.measure());
-            assert_eq!(format!("{a:?}"), format!("{b:?}"), "{name}, period {k}");
-            let u = -3.0 * a.0.y;
-            assert_eq!(
-                tabulated.advance(u),
-                direct.advance(u),
-                "{name}, period {k}"
-            );
-        }
-        assert_eq!(
-            tabulated.state().map(f64::to_bits),
-            direct.state().map(f64::to_bits)
-        );
+/// `d` where RK4 samples period `k`, written out as the integrator once
+/// evaluated it inline.
+fn rk4_points(s: &Scenario, k: u64) -> Vec<u64> {
+    let d = Disturbance::new(&s.plant.disturbance);
+    let (ts, n) = (s.timing.ts, s.plant.substeps);
+    let (t, h) = (k as f64 * ts, ts / f64::from(n));
+    let mut v = vec![d.at(t)];
+    for i in 0..n {
+        let start = t + f64::from(i) * h;
+        v.push(d.at(start + 0.5 * h));
+        v.push(d.at(t + f64::from(i + 1) * h));
     }
+    v.into_iter().map(f64::to_bits).collect()
 }
 
-/// The four paper runs' digests, as they were before the disturbance was
-/// tabulated and the lanes added. A change here is a change of the
-/// modelling (it needs its own justification) or of the platform's libm
-/// (`sin`, `pow`): these are glibc's on x86-64.
+#[test]
+fn the_plant_integrates_with_the_directly_evaluated_disturbance_bit_for_bit() {
+    for name in PAPER_NAMES {
+        let s = paper(name);
+        let mut plant = SimulatedPlant::new(&s, s.model.coefficients());
+        // Past the end of the table too, where the plant evaluates d(t).
+        for k in 0..s.timing.steps() + 50 {
+            let (m, truth) = plant.measure();
+            let d: Vec<u64> = plant
+                .period_disturbance()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect();
+            let expected = rk4_points(&s, k);
+            assert_eq!(d, expected, "{name}, period {k}");
+            assert_eq!(truth.d.to_bits(), expected[0], "{name}, period {k}");
+            plant.advance(-3.0 * m.y);
+        }
+    }
+}
+/// The four paper runs' digests, as `supervisor simulate` gave them before
+/// the disturbance was tabulated and the lanes added (commit 74cc870). A
+/// change here is a change of the modelling (it needs its own
+/// justification) or of the platform's libm (`sin`, `pow`): these are
+/// glibc's on x86-64.
 #[test]
 fn the_paper_digests_do_not_move() {
     for (name, digest) in [

@@ -1,5 +1,6 @@
 //! No heap allocation per loop step after start-up: every stage's step, the
-//! in-process closed loop, and the transport calls a process makes per period.
+//! in-process closed loop (one trial and eight in lanes), and the transport
+//! calls a process makes per period.
 //! A counting global allocator sees every allocation of this test binary.
 
 use nbeam_testkit::alloc_count::{allocations, Counting};
@@ -12,6 +13,7 @@ mod common;
 use nbeam_controller::Controller;
 use nbeam_estimator::Estimator;
 use nbeam_plant::SimulatedPlant;
+use nbeam_supervisor::inproc::lanes::{LaneLoops, LANES};
 use nbeam_supervisor::inproc::ClosedLoop;
 
 #[test]
@@ -40,5 +42,15 @@ fn stage_steps_and_the_closed_loop_do_not_allocate() {
             }
         });
         assert_eq!(n, 0, "{name}: {n} allocations in 2000 closed-loop steps");
+
+        let eight: [_; LANES] = std::array::from_fn(|_| s.clone());
+        let mut lanes = LaneLoops::new(&eight).expect("lanes");
+        lanes.step();
+        let n = allocations(|| {
+            for _ in 0..2000 {
+                lanes.step();
+            }
+        });
+        assert_eq!(n, 0, "{name}: {n} allocations in 2000 steps of eight lanes");
     }
 }

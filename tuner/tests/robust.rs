@@ -198,12 +198,34 @@ fn the_mean_law_costs_a_feasible_candidate_its_mean() {
         Aggregate::Mean
     );
     let report = run(&file, &plan);
+    let mut means = 0;
     for row in &report.history {
-        let s = row.robust.as_ref().expect("spread");
-        let feasible = !row.evaluation.constraint_broken && row.evaluation.detail.is_none();
-        let expected = if feasible { s.cost_mean } else { s.cost_max };
+        // Each case run alone and costed, independently of the campaign.
+        let scenario = plan.space.apply(&file.scenario, &row.position);
+        let cases: Vec<_> = plan
+            .cases
+            .scenarios(&scenario)
+            .iter()
+            .map(|s| {
+                report
+                    .cost_model
+                    .evaluate(&trial::inproc_trial(s))
+                    .expect("costed")
+            })
+            .collect();
+        let costs: Vec<f64> = cases.iter().map(|e| e.cost).collect();
+        let all_feasible = cases
+            .iter()
+            .all(|e| !e.constraint_broken && e.detail.is_none());
+        let expected = if all_feasible {
+            means += 1;
+            costs.iter().sum::<f64>() / costs.len() as f64
+        } else {
+            costs.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+        };
         assert_eq!(row.evaluation.cost, expected, "{row:?}");
     }
+    assert!(means > 0, "no candidate was feasible in every case");
 }
 
 #[test]

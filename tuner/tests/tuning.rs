@@ -180,6 +180,8 @@ fn trials_in_lanes_are_the_trials_one_by_one() {
                 s
             })
             .collect();
+        // Compatible, so every group of four or more takes the lane path.
+        assert!(nbeam_supervisor::inproc::lanes::compatible(&scenarios));
         let together = trial::inproc_trials(&scenarios);
         assert_eq!(together.len(), n);
         for (i, (s, t)) in scenarios.iter().zip(&together).enumerate() {

@@ -10,6 +10,7 @@
 //! scenarios must agree on the timing and the disturbance; tuning
 //! candidates differ only in gains, plant stiffness and noise seed.
 
+use nbeam_plant::disturbance::same_terms;
 use nbeam_plant::dynamics::{integrate_period_of, Beam};
 pub use nbeam_plant::lanes::LANES;
 
@@ -39,7 +40,7 @@ fn mismatch(a: &Scenario, b: &Scenario) -> Option<&'static str> {
         Some("timing.duration")
     } else if a.plant.substeps != b.plant.substeps {
         Some("plant.substeps")
-    } else if a.plant.disturbance != b.plant.disturbance {
+    } else if !same_terms(&a.plant.disturbance, &b.plant.disturbance) {
         Some("plant.disturbance")
     } else {
         None
