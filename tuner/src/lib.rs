@@ -4,6 +4,7 @@
 //! * [`pso`]: the optimiser, generic over the cost, seeded and independent
 //!   of the thread count;
 //! * [`config`]: the `[tuning]` section of a scenario file and its validation;
+//!   [`plan`]: the validated tuning the loop runs;
 //! * [`space`]: which gains can be searched and how a point becomes a scenario;
 //! * [`cost`]: the cost of a trial and its documented penalties;
 //! * [`robust`]: a candidate's cost over noise seeds and plant stiffnesses;
@@ -13,14 +14,16 @@
 pub mod config;
 pub mod cost;
 pub mod output;
+pub mod plan;
 pub mod pso;
 pub mod robust;
 pub mod space;
 pub mod trial;
 pub mod tune;
 
-pub use config::{LoadError, Plan, TuningConfig, TuningFile};
+pub use config::{LoadError, TuningConfig, TuningFile};
 pub use cost::{CostModel, Evaluation, Status, Trial};
+pub use plan::Plan;
 pub use tune::{tune, Options, Report, TrialMode};
 
 /// The example tuning file: section 7.1 with a search around the paper's gains.

@@ -9,7 +9,8 @@ use serde_json::{json, Value as Json};
 
 use nbeam_shared::Scenario;
 
-use crate::config::{Plan, TuningFile};
+use crate::config::TuningFile;
+use crate::plan::Plan;
 use crate::pso::StopReason;
 use crate::robust::{CaseSet, Spread};
 use crate::space::{Dimension, OnBound, Space, Value, ON_BOUND_FRACTION};

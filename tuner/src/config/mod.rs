@@ -6,7 +6,6 @@
 //! own error messages still point at the right line of the user's file.
 
 use std::collections::BTreeMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -14,9 +13,7 @@ use serde::Deserialize;
 use nbeam_shared::config::ConfigError;
 use nbeam_shared::{Problem, Scenario};
 
-use crate::pso::{Inertia, Settings};
-use crate::robust::CaseSet;
-use crate::space::{Dimension, Exponent, Gain, Space};
+use crate::pso::Inertia;
 
 mod strip;
 mod validate;
@@ -202,24 +199,12 @@ impl LoadError {
     }
 }
 
-/// A parsed tuning file; [`TuningFile::plan`] validates it.
+/// A parsed tuning file; [`TuningFile::plan`](crate::plan) validates it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TuningFile {
     pub origin: String,
     pub scenario: Scenario,
     pub tuning: TuningConfig,
-}
-
-/// A validated tuning: what the swarm searches and how.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Plan {
-    pub settings: Settings,
-    pub space: Space,
-    pub constraints: Constraints,
-    pub include_scenario: bool,
-    /// The cases every candidate runs: one, the scenario itself, unless
-    /// `[tuning.robust]` asks for more.
-    pub cases: CaseSet,
 }
 
 #[derive(Deserialize)]
@@ -253,25 +238,6 @@ impl TuningFile {
         })?;
         TuningFile::from_toml_str(&text, &path.display().to_string())
     }
-
-    /// Validate the tuning against the scenario, reporting every problem.
-    pub fn plan(&self) -> Result<Plan, LoadError> {
-        let problems = self.problems();
-        if !problems.is_empty() {
-            return Err(LoadError::Invalid {
-                origin: self.origin.clone(),
-                problems,
-            });
-        }
-        let t = &self.tuning;
-        Ok(Plan {
-            settings: t.settings(),
-            space: t.space(),
-            constraints: t.constraints,
-            include_scenario: t.include_scenario,
-            cases: CaseSet::of(&self.scenario, t.robust.as_ref()),
-        })
-    }
 }
 
 /// The scenario of a tuning file's text, `rest` being its document without
@@ -293,70 +259,4 @@ fn scenario_without_tuning(
         &text,
         &format!("{origin} (without [tuning])"),
     )?)
-}
-
-impl TuningConfig {
-    fn settings(&self) -> Settings {
-        Settings {
-            particles: self.particles as usize,
-            generations: self.generations,
-            inertia: self.inertia.to_inertia(),
-            c1: self.c1,
-            c2: self.c2,
-            vmax_fraction: self.vmax_fraction,
-            stall_generations: self.stall_generations,
-            seed: self.seed,
-        }
-    }
-
-    /// The gains, then the exponent pairs, each in the order of their names.
-    fn space(&self) -> Space {
-        let gains = self
-            .parameters
-            .iter()
-            .filter_map(|(name, &[lower, upper])| {
-                Gain::from_name(name).map(|gain| Dimension::Continuous { gain, lower, upper })
-            });
-        let exponents = self.discrete.iter().filter_map(|(name, choices)| {
-            Exponent::from_name(name).map(|exponent| Dimension::Discrete {
-                exponent,
-                choices: choices.iter().map(|&[p, q]| (p, q)).collect(),
-            })
-        });
-        Space {
-            dimensions: gains.chain(exponents).collect(),
-        }
-    }
-}
-
-impl fmt::Display for Plan {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let s = &self.settings;
-        write!(
-            f,
-            "{} particles x {} generations, seed {}, inertia {:?}, c1 {}, c2 {}, vmax {} of each range",
-            s.particles, s.generations, s.seed, s.inertia, s.c1, s.c2, s.vmax_fraction
-        )?;
-        for d in &self.space.dimensions {
-            match d {
-                Dimension::Continuous { gain, lower, upper } => {
-                    write!(f, "; {} in [{lower}, {upper}]", gain.name())?
-                }
-                Dimension::Discrete { exponent, choices } => write!(
-                    f,
-                    "; {} in {{{}}}",
-                    exponent.name(),
-                    choices
-                        .iter()
-                        .map(|(p, q)| format!("{p}/{q}"))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )?,
-            }
-        }
-        if let Some(robust) = self.cases.robust() {
-            write!(f, "; {robust}")?;
-        }
-        Ok(())
-    }
 }

@@ -8,8 +8,9 @@ use std::time::Instant;
 
 use nbeam_shared::Scenario;
 
-use crate::config::{Plan, TuningFile};
+use crate::config::TuningFile;
 use crate::cost::{CostModel, Evaluation, Status, Trial};
+use crate::plan::Plan;
 use crate::pso::{self, StopReason};
 use crate::robust::Spread;
 use crate::space::{Dimension, Value};
