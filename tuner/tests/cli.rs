@@ -287,3 +287,52 @@ fn pipeline_trials_cost_exactly_what_inproc_trials_cost() {
     assert_eq!(e.cost.to_bits(), piped_cost.to_bits());
     assert_eq!(e.digest.as_deref(), b["baseline"]["digest"].as_str());
 }
+
+/// The shipped robust example through the binary: every candidate costed
+/// on its 60 cases, the spread in the summary and in `history.csv`.
+#[test]
+fn the_robust_example_runs_every_case_of_every_candidate() {
+    let scratch = Scratch::new("robust");
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/tune-7.3-robust.toml");
+    let run = tuner(&[
+        config.to_str().expect("utf-8 path"),
+        "--particles",
+        "2",
+        "--generations",
+        "1",
+        "--json",
+        "--out",
+        scratch.0.to_str().expect("utf-8 path"),
+    ]);
+    assert_eq!(
+        run.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s = json_of(&run);
+    assert_eq!(s["robust"]["cases"], 60, "{}", s["robust"]);
+    assert_eq!(s["trials"], 2);
+    // Two candidates and the paper's gains, each on every case.
+    assert_eq!(s["runs"], 3 * 60);
+    for key in ["baseline", "best"] {
+        let r = &s[key]["robust"];
+        assert_eq!(r["n_cases"], 60, "{key}: {r}");
+        let worst = r["cost_max"].as_f64().expect("cost_max");
+        let mean = r["cost_mean"].as_f64().expect("cost_mean");
+        assert!(
+            worst >= mean,
+            "{key}: the worst case is no better than the mean: {r}"
+        );
+    }
+    let rows = history(&out_dir(&s));
+    let header: Vec<&str> = rows[0].split(',').collect();
+    let n_cases = header
+        .iter()
+        .position(|c| *c == "n_cases")
+        .expect("an n_cases column");
+    assert_eq!(rows.len(), 3, "header + 2 trials");
+    for row in &rows[1..] {
+        assert_eq!(row.split(',').nth(n_cases), Some("60"), "{row}");
+    }
+}
