@@ -10,7 +10,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use nbeam_shared::config::{DisturbanceShape, DisturbanceTerm};
+use nbeam_shared::config::{DisturbanceShape, DisturbanceTerm, Scenario};
 
 /// Tables larger than this many values (8 MiB: 49.9 s at 1 kHz with 10
 /// substeps) are not built, so that a long run's plant process stays small;
@@ -30,6 +30,15 @@ pub struct Grid {
 }
 
 impl Grid {
+    /// Where the plant of `scenario` samples `d` over the scenario's run.
+    pub fn of_run(scenario: &Scenario) -> Grid {
+        Grid {
+            ts: scenario.timing.ts,
+            substeps: scenario.plant.substeps,
+            periods: scenario.timing.steps(),
+        }
+    }
+
     /// Values per period: `d(t_k)`, then each substep's midpoint and end.
     pub fn per_period(&self) -> usize {
         1 + 2 * self.substeps as usize

@@ -58,15 +58,10 @@ impl SimulatedPlant {
     /// shared table for the scenario's run (see [`Disturbance::tabulated`]).
     pub fn new(scenario: &Scenario, coefficients: Coefficients) -> SimulatedPlant {
         let p = &scenario.plant;
-        let grid = Grid {
-            ts: scenario.timing.ts,
-            substeps: p.substeps,
-            periods: scenario.timing.steps(),
-        };
         SimulatedPlant::with_disturbance(
             scenario,
             coefficients,
-            Disturbance::tabulated(&p.disturbance, grid),
+            Disturbance::tabulated(&p.disturbance, Grid::of_run(scenario)),
         )
     }
 

@@ -54,6 +54,15 @@ fn json_of(out: &Output) -> Value {
     })
 }
 
+fn assert_succeeded(out: &Output) {
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 fn out_dir(summary: &Value) -> PathBuf {
     PathBuf::from(summary["out_dir"].as_str().expect("out_dir"))
 }
@@ -81,12 +90,7 @@ fn the_default_run_writes_history_best_and_summary() {
         "--out",
         out,
     ]);
-    assert_eq!(
-        run.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    assert_succeeded(&run);
     let s = json_of(&run);
     assert_eq!(s["config"], "embedded configs/tune-7.1-tsmc.toml");
     assert_eq!(s["mode"], "inproc");
@@ -304,12 +308,7 @@ fn the_robust_example_runs_every_case_of_every_candidate() {
         "--out",
         scratch.0.to_str().expect("utf-8 path"),
     ]);
-    assert_eq!(
-        run.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    assert_succeeded(&run);
     let s = json_of(&run);
     assert_eq!(s["robust"]["cases"], 60, "{}", s["robust"]);
     assert_eq!(s["trials"], 2);

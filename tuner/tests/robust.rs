@@ -10,9 +10,10 @@ use nbeam_shared::Scenario;
 use nbeam_supervisor::inproc::ClosedLoop;
 use nbeam_tuner::config::Aggregate;
 use nbeam_tuner::cost::CostModel;
+use nbeam_tuner::cost::Evaluation;
 use nbeam_tuner::output::{self, RunInfo, ROBUST_COLUMNS};
 use nbeam_tuner::robust::{expand, Case};
-use nbeam_tuner::tune::{Report, TrialMode};
+use nbeam_tuner::tune::{Report, TrialMode, TrialRow};
 use nbeam_tuner::{trial, Plan, TuningFile};
 
 const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
@@ -155,6 +156,22 @@ fn the_nominal_case_runs_the_scenario_bit_for_bit() {
     assert_ne!(a.digest, c.digest, "another seed is another noise draw");
 }
 
+/// Each case of `row`'s candidate run alone and costed, independently of
+/// the campaign.
+fn cases_alone(file: &TuningFile, plan: &Plan, report: &Report, row: &TrialRow) -> Vec<Evaluation> {
+    let scenario = plan.space.apply(&file.scenario, &row.position);
+    plan.cases
+        .scenarios(&scenario)
+        .iter()
+        .map(|s| {
+            report
+                .cost_model
+                .evaluate(&trial::inproc_trial(s))
+                .expect("costed")
+        })
+        .collect()
+}
+
 #[test]
 fn a_robust_cost_is_the_worst_of_its_cases_each_run_alone() {
     let (file, plan) = planned(&robust_73(1.0, "seeds = 2\nk1 = [94.8, 100.0]"));
@@ -165,18 +182,9 @@ fn a_robust_cost_is_the_worst_of_its_cases_each_run_alone() {
     // The limit is the largest peak of the paper's gains over the cases.
     assert_eq!(report.cost_model.uc_inf_max, spread.uc_inf_worst);
     for row in report.history.iter().chain([baseline]) {
-        let scenario = plan.space.apply(&file.scenario, &row.position);
-        let costs: Vec<f64> = plan
-            .cases
-            .scenarios(&scenario)
+        let costs: Vec<f64> = cases_alone(&file, &plan, &report, row)
             .iter()
-            .map(|s| {
-                report
-                    .cost_model
-                    .evaluate(&trial::inproc_trial(s))
-                    .expect("costed")
-                    .cost
-            })
+            .map(|e| e.cost)
             .collect();
         let worst = costs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         assert_eq!(row.evaluation.cost, worst);
@@ -200,19 +208,7 @@ fn the_mean_law_costs_a_feasible_candidate_its_mean() {
     let report = run(&file, &plan);
     let mut means = 0;
     for row in &report.history {
-        // Each case run alone and costed, independently of the campaign.
-        let scenario = plan.space.apply(&file.scenario, &row.position);
-        let cases: Vec<_> = plan
-            .cases
-            .scenarios(&scenario)
-            .iter()
-            .map(|s| {
-                report
-                    .cost_model
-                    .evaluate(&trial::inproc_trial(s))
-                    .expect("costed")
-            })
-            .collect();
+        let cases = cases_alone(&file, &plan, &report, row);
         let costs: Vec<f64> = cases.iter().map(|e| e.cost).collect();
         let all_feasible = cases
             .iter()

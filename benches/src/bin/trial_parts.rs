@@ -138,11 +138,7 @@ const PARTS: [(&str, Part); 7] = [
 ];
 
 fn grid(tr: &Trajectory) -> Grid {
-    Grid {
-        ts: tr.scenario.timing.ts,
-        substeps: tr.scenario.plant.substeps,
-        periods: tr.periods() as u64,
-    }
+    Grid::of_run(&tr.scenario)
 }
 
 /// `d(t)` evaluated directly where the integrator samples it.
