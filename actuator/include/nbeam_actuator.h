@@ -275,6 +275,84 @@ NBEAM_STATIC_ASSERT(offsetof(struct nbeam_run_info, max_consecutive_misses) == 3
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_run_info, has_truth) == 36, "nbeam_run_info.has_truth at offset 36");
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_run_info, safe_command) == 40, "nbeam_run_info.safe_command at offset 40");
 
+/*
+ * nbeam::Health (128 bytes, alignment 8), topic "health": How one process is doing,
+ * published by every process of the run about once a second on `<prefix>/health/<role>`
+ * (history 1, safe overflow in every mode: a late subscriber receives the latest report, and
+ * a reader never holds the process back). The `*_window` fields and every percentile cover
+ * the last `window_ns`. End-of-run sample: the last report a process sends as it exits,
+ * flags = FLAG_END; its window runs from the previous report to the exit.
+ */
+#define NBEAM_HEALTH_TYPE_NAME "nbeam::Health"
+#define NBEAM_HEALTH_TOPIC "health"
+struct nbeam_health {
+    /* Report number, from 0, +1 per report. Unit: report. */
+    uint64_t seq;
+    /* CLOCK_MONOTONIC when published. Unit: ns. */
+    uint64_t stamp_ns;
+    /* Length of the window that the `*_window` fields and all percentiles cover. Unit: ns. */
+    uint64_t window_ns;
+    /* Samples handled since the process started. Unit: count. */
+    uint64_t handled;
+    /* Samples handled in the window. Unit: count. */
+    uint64_t handled_window;
+    /*
+     * Handling time (input taken to output published) p50 in the window; 0 when nothing was
+     * handled. Unit: ns.
+     */
+    uint64_t handling_p50_ns;
+    /* Handling time p99 in the window; 0 when nothing was handled. Unit: ns. */
+    uint64_t handling_p99_ns;
+    /* The process's CPU time since it started (CLOCK_PROCESS_CPUTIME_ID). Unit: ns. */
+    uint64_t cpu_ns;
+    /* Plant: periods run so far; 0 for the other roles. Unit: periods. */
+    uint64_t periods;
+    /*
+     * Plant: loop latency (command `k` received minus measurement `k` sent) p50 in the
+     * window; 0 otherwise. Unit: ns.
+     */
+    uint64_t loop_latency_p50_ns;
+    /* Plant: loop latency p99 in the window; 0 otherwise. Unit: ns. */
+    uint64_t loop_latency_p99_ns;
+    /*
+     * Plant: tick lateness (actual minus scheduled tick, real time) p99 in the window; 0
+     * otherwise. Unit: ns.
+     */
+    uint64_t tick_lateness_p99_ns;
+    /* Plant: deadline misses so far; 0 otherwise. Unit: count. */
+    uint64_t deadline_misses;
+    /* Plant: deadline misses in the window; 0 otherwise. Unit: count. */
+    uint64_t deadline_misses_window;
+    /* How many times the supervisor restarted this role in this run. Unit: count. */
+    uint32_t restarts;
+    /* The role: 0 plant, 1 estimator, 2 controller, 3 logger. Unit: role. */
+    uint32_t role;
+    /* `FLAG_END` (bit 31) on the last report. Unit: bits. */
+    uint32_t flags;
+    /* Padding, 0. */
+    uint32_t _pad;
+};
+NBEAM_STATIC_ASSERT(sizeof(struct nbeam_health) == 128, "nbeam_health is 128 bytes");
+NBEAM_STATIC_ASSERT(NBEAM_ALIGNOF(struct nbeam_health) == 8, "nbeam_health is aligned to 8");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, seq) == 0, "nbeam_health.seq at offset 0");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, stamp_ns) == 8, "nbeam_health.stamp_ns at offset 8");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, window_ns) == 16, "nbeam_health.window_ns at offset 16");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, handled) == 24, "nbeam_health.handled at offset 24");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, handled_window) == 32, "nbeam_health.handled_window at offset 32");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, handling_p50_ns) == 40, "nbeam_health.handling_p50_ns at offset 40");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, handling_p99_ns) == 48, "nbeam_health.handling_p99_ns at offset 48");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, cpu_ns) == 56, "nbeam_health.cpu_ns at offset 56");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, periods) == 64, "nbeam_health.periods at offset 64");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, loop_latency_p50_ns) == 72, "nbeam_health.loop_latency_p50_ns at offset 72");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, loop_latency_p99_ns) == 80, "nbeam_health.loop_latency_p99_ns at offset 80");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, tick_lateness_p99_ns) == 88, "nbeam_health.tick_lateness_p99_ns at offset 88");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, deadline_misses) == 96, "nbeam_health.deadline_misses at offset 96");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, deadline_misses_window) == 104, "nbeam_health.deadline_misses_window at offset 104");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, restarts) == 112, "nbeam_health.restarts at offset 112");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, role) == 116, "nbeam_health.role at offset 116");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, flags) == 120, "nbeam_health.flags at offset 120");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_health, _pad) == 124, "nbeam_health._pad at offset 124");
+
 /* The exit statuses of nbeam_actuator_run and of every process of the pipeline. */
 #define NBEAM_EXIT_SUCCESS 0
 #define NBEAM_EXIT_FAILURE 1

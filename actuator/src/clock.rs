@@ -47,14 +47,16 @@ impl Clock {
     }
 
     /// Begin tick `k` on time (real time) and record how late it began.
-    pub fn start_tick(&mut self, k: u64) -> u64 {
+    /// Returns when it was scheduled and, in real time, how late it began.
+    pub fn start_tick(&mut self, k: u64) -> (u64, Option<u64>) {
         let scheduled = self.t0 + k * self.ts_ns;
-        if self.realtime() {
-            self.settings.wait.start_tick(scheduled);
-            self.lateness
-                .saturating_record(monotonic_ns().saturating_sub(scheduled));
+        if !self.realtime() {
+            return (scheduled, None);
         }
-        scheduled
+        self.settings.wait.start_tick(scheduled);
+        let late = monotonic_ns().saturating_sub(scheduled);
+        self.lateness.saturating_record(late);
+        (scheduled, Some(late))
     }
 
     /// When command `k` is due: its deadline in real time, the input

@@ -2,14 +2,16 @@
 //! publishes measurement `k`, waits for command `k`, decides what to apply
 //! (the command, the one held, or the safe command), writes it to the
 //! hardware, publishes truth `k` where the hardware has one, and publishes
-//! its status about ten times a second. At the end it sends the end marker,
-//! stops the hardware and writes the report.
+//! its status about ten times a second and its health once a second. At the
+//! end it sends the end marker and its last health report, stops the
+//! hardware and writes the report.
 
 use std::time::Duration;
 
 use anyhow::Context;
 
 use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::health::{HealthMeter, HealthOutlet};
 use nbeam_shared::ipc::{self, Delivery, Wake};
 use nbeam_shared::node::{self, NodeArgs, Percentiles, ProcessReport};
 use nbeam_shared::samples::{measurement_flags, plant_flags, Command, PlantStatus, RunInfo};
@@ -55,14 +57,25 @@ pub fn run_with<H: Hardware + ?Sized>(
         report.process.close(started, "stopped before start");
         return node::write_report(&args.run_dir, ROLE, &report);
     }
-    let mut session = Session::new(scenario, settings, &ports, hw, report);
+    let health = Health {
+        meter: HealthMeter::new(ROLE, args.restarts),
+        outlet: HealthOutlet::open_or_warn(&node, &args.prefix, ROLE),
+    };
+    let mut session = Session::new(scenario, settings, &ports, hw, report, health);
     let ending = session.run_loop();
     let Session {
         hw,
         mut report,
         clock,
+        health,
         ..
     } = session;
+    if let Some(out) = &health.outlet {
+        report
+            .process
+            .counters
+            .insert("health_send_failures".to_string(), out.failed_sends());
+    }
     hw.stop();
     let ending = ending?;
     close(&mut report, &clock, started, &ending);
@@ -85,6 +98,28 @@ struct Session<'a, H: Hardware + ?Sized> {
     /// What the hardware applied over the last period.
     u_prev: f64,
     next_status: u64,
+    health: Health,
+}
+
+/// The loop's health reports: never a reason for the loop to fail.
+struct Health {
+    meter: HealthMeter,
+    /// `None` when the service could not be opened: the loop runs without.
+    outlet: Option<HealthOutlet>,
+}
+
+impl Health {
+    fn publish_due(&mut self, now_ns: u64) {
+        if let Some(out) = self.outlet.as_mut() {
+            out.publish_due(&mut self.meter, now_ns);
+        }
+    }
+
+    fn publish_last(&mut self) {
+        if let Some(out) = self.outlet.as_mut() {
+            out.publish(&self.meter.final_report(monotonic_ns()));
+        }
+    }
 }
 
 /// What the hardware gave at one tick.
@@ -101,6 +136,7 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
         ports: &'a Ports,
         hw: &'a mut H,
         report: ActuatorReport,
+        health: Health,
     ) -> Session<'a, H> {
         let p = &scenario.pipeline;
         Session {
@@ -113,6 +149,7 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
             report,
             u_prev: 0.0,
             next_status: monotonic_ns(),
+            health,
         }
     }
 
@@ -135,7 +172,9 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
             }
         }
         self.report.loop_s = monotonic_ns().saturating_sub(self.clock.loop_start) as f64 * 1e-9;
-        self.send_end(k)?;
+        let end = self.send_end(k);
+        self.health.publish_last();
+        end?;
         Ok(ending)
     }
 
@@ -189,7 +228,10 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
 
     /// One period. `Some` when the run ends here.
     fn tick(&mut self, k: u64) -> anyhow::Result<Option<Ending>> {
-        let scheduled = self.clock.start_tick(k);
+        let (scheduled, late) = self.clock.start_tick(k);
+        if let Some(late) = late {
+            self.health.meter.record_tick_lateness(late);
+        }
         if self.ports.stop_requested() {
             return Ok(Some(Ending::Stopped));
         }
@@ -224,11 +266,13 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
             .send_truth((k, self.time(k)), sensed.truth, applied, flags)
             .with_context(|| format!("period {k}: publishing truth {k}"))?;
         self.u_prev = applied;
-        self.clock
-            .handling
-            .saturating_record(handled_ns + (monotonic_ns() - after_command));
+        let now = monotonic_ns();
+        let handled_ns = handled_ns + (now - after_command);
+        self.clock.handling.saturating_record(handled_ns);
+        self.health.meter.record_handling(handled_ns, 1);
         self.report.ticks += 1;
         self.publish_status(k, sent)?;
+        self.health.publish_due(now);
         Ok(self.judge_faults(k, sensed.fault.or(write_fault)))
     }
 
@@ -260,6 +304,7 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
     fn count(&mut self, requested: f64, applied: f64, source: Source) -> u32 {
         let r = &mut self.report;
         r.deadline_misses += u64::from(source.is_miss());
+        self.health.meter.record_period(source.is_miss());
         r.safe_command_periods += u64::from(matches!(source, Source::Safe | Source::Fault));
         r.non_finite_replaced += u64::from(source == Source::Rejected);
         let target = if source.is_safe_command() {
@@ -317,9 +362,9 @@ impl<'a, H: Hardware + ?Sized> Session<'a, H> {
         loop {
             while let Some(c) = commands.try_receive()? {
                 if c.seq == k {
-                    self.clock
-                        .latency
-                        .saturating_record(monotonic_ns().saturating_sub(sent));
+                    let latency = monotonic_ns().saturating_sub(sent);
+                    self.clock.latency.saturating_record(latency);
+                    self.health.meter.record_loop_latency(latency);
                     return Ok(Some(Some(c)));
                 } else if c.seq < k {
                     self.report.late_commands += 1;

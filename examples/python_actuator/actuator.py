@@ -9,7 +9,7 @@ applied, and ends cleanly on SIGTERM. Here the "hardware" is a beam simulated
 with its own RK4 integration.
 
 Started by the supervisor as:
-    python3 actuator.py [own options] --scenario FILE --prefix P --run-dir DIR
+    python3 actuator.py [own options] --scenario FILE --prefix P --run-dir DIR --restarts N
 """
 
 import argparse
@@ -144,6 +144,9 @@ def main() -> int:
     parser.add_argument("--scenario", required=True)
     parser.add_argument("--prefix", default=os.environ.get("NBEAM_PREFIX"))
     parser.add_argument("--run-dir", default=os.environ.get("NBEAM_RUN_DIR", "."))
+    # How often the supervisor restarted this role; this example publishes
+    # no health report, so it only accepts the argument.
+    parser.add_argument("--restarts", type=int, default=0, metavar="N")
     parser.add_argument(
         "--nan-at", type=int, default=None, metavar="K",
         help="fault injection: publish measurement K with y = NaN (the pipeline must reject it)",

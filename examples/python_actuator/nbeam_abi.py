@@ -314,6 +314,88 @@ assert RunInfo.has_truth.offset == 36
 assert RunInfo.safe_command.offset == 40
 assert ctypes.alignment(RunInfo) == 8
 
+
+class Health(ctypes.Structure):
+    """nbeam::Health (128 bytes, alignment 8), topic "health": How one process is doing,
+    published by every process of the run about once a second on `<prefix>/health/<role>`
+    (history 1, safe overflow in every mode: a late subscriber receives the latest report,
+    and a reader never holds the process back). The `*_window` fields and every percentile
+    cover the last `window_ns`. End-of-run sample: the last report a process sends as it
+    exits, flags = FLAG_END; its window runs from the previous report to the exit.
+    """
+
+    TYPE_NAME = "nbeam::Health"
+    TOPIC = "health"
+    FLAG_END = FLAG_END
+    _fields_ = [
+        # Report number, from 0, +1 per report. Unit: report.
+        ("seq", ctypes.c_uint64),
+        # CLOCK_MONOTONIC when published. Unit: ns.
+        ("stamp_ns", ctypes.c_uint64),
+        # Length of the window that the `*_window` fields and all percentiles cover. Unit: ns.
+        ("window_ns", ctypes.c_uint64),
+        # Samples handled since the process started. Unit: count.
+        ("handled", ctypes.c_uint64),
+        # Samples handled in the window. Unit: count.
+        ("handled_window", ctypes.c_uint64),
+        # Handling time (input taken to output published) p50 in the window; 0 when nothing was
+        # handled. Unit: ns.
+        ("handling_p50_ns", ctypes.c_uint64),
+        # Handling time p99 in the window; 0 when nothing was handled. Unit: ns.
+        ("handling_p99_ns", ctypes.c_uint64),
+        # The process's CPU time since it started (CLOCK_PROCESS_CPUTIME_ID). Unit: ns.
+        ("cpu_ns", ctypes.c_uint64),
+        # Plant: periods run so far; 0 for the other roles. Unit: periods.
+        ("periods", ctypes.c_uint64),
+        # Plant: loop latency (command `k` received minus measurement `k` sent) p50 in the
+        # window; 0 otherwise. Unit: ns.
+        ("loop_latency_p50_ns", ctypes.c_uint64),
+        # Plant: loop latency p99 in the window; 0 otherwise. Unit: ns.
+        ("loop_latency_p99_ns", ctypes.c_uint64),
+        # Plant: tick lateness (actual minus scheduled tick, real time) p99 in the window; 0
+        # otherwise. Unit: ns.
+        ("tick_lateness_p99_ns", ctypes.c_uint64),
+        # Plant: deadline misses so far; 0 otherwise. Unit: count.
+        ("deadline_misses", ctypes.c_uint64),
+        # Plant: deadline misses in the window; 0 otherwise. Unit: count.
+        ("deadline_misses_window", ctypes.c_uint64),
+        # How many times the supervisor restarted this role in this run. Unit: count.
+        ("restarts", ctypes.c_uint32),
+        # The role: 0 plant, 1 estimator, 2 controller, 3 logger. Unit: role.
+        ("role", ctypes.c_uint32),
+        # `FLAG_END` (bit 31) on the last report. Unit: bits.
+        ("flags", ctypes.c_uint32),
+        # Padding, 0.
+        ("_pad", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 type name, as iceoryx2's Python package asks a payload."""
+        return "nbeam::Health"
+
+
+assert ctypes.sizeof(Health) == 128
+assert Health.seq.offset == 0
+assert Health.stamp_ns.offset == 8
+assert Health.window_ns.offset == 16
+assert Health.handled.offset == 24
+assert Health.handled_window.offset == 32
+assert Health.handling_p50_ns.offset == 40
+assert Health.handling_p99_ns.offset == 48
+assert Health.cpu_ns.offset == 56
+assert Health.periods.offset == 64
+assert Health.loop_latency_p50_ns.offset == 72
+assert Health.loop_latency_p99_ns.offset == 80
+assert Health.tick_lateness_p99_ns.offset == 88
+assert Health.deadline_misses.offset == 96
+assert Health.deadline_misses_window.offset == 104
+assert Health.restarts.offset == 112
+assert Health.role.offset == 116
+assert Health.flags.offset == 120
+assert Health._pad.offset == 124
+assert ctypes.alignment(Health) == 8
+
 # The exit statuses of nbeam_actuator_run and of every process of the pipeline.
 EXIT_SUCCESS = 0
 EXIT_FAILURE = 1

@@ -5,6 +5,7 @@
 
 pub mod csv;
 mod fields;
+pub mod live;
 pub mod mcap_log;
 pub mod metrics;
 pub mod process;

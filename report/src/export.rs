@@ -9,7 +9,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use nbeam_logger::csv::{CsvFile, CsvRow};
-use nbeam_logger::mcap_log::{decode, Channel, DecodeError};
+use nbeam_logger::mcap_log::{decode_message, Channel, DecodeError};
 use nbeam_shared::record::StepRecord;
 use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 
@@ -36,11 +36,17 @@ impl McapContents {
     }
 
     /// File message `index` (its position in the file) under its topic.
-    fn add(&mut self, topic: &str, data: &[u8], index: u64) -> Result<(), DecodeError> {
-        let filed = file(&mut self.measurements, topic, data, index)?
-            || file(&mut self.truths, topic, data, index)?
-            || file(&mut self.estimates, topic, data, index)?
-            || file(&mut self.commands, topic, data, index)?;
+    fn add(&mut self, channel: &mcap::Channel, data: &[u8], index: u64) -> Result<(), DecodeError> {
+        let m = Message {
+            topic: &channel.topic,
+            encoding: &channel.message_encoding,
+            data,
+            index,
+        };
+        let filed = file(&mut self.measurements, &m)?
+            || file(&mut self.truths, &m)?
+            || file(&mut self.estimates, &m)?
+            || file(&mut self.commands, &m)?;
         if !filed {
             self.other += 1;
         }
@@ -48,17 +54,20 @@ impl McapContents {
     }
 }
 
-/// Decode the message into `to` if `topic` is `T`'s channel; whether it was.
-fn file<T: Channel>(
-    to: &mut Vec<T>,
-    topic: &str,
-    data: &[u8],
+/// One message of the file, with what its channel says of it.
+struct Message<'a> {
+    topic: &'a str,
+    encoding: &'a str,
+    data: &'a [u8],
     index: u64,
-) -> Result<bool, DecodeError> {
-    if topic != T::DESC.topic {
+}
+
+/// Decode the message into `to` if it is on `T`'s channel; whether it was.
+fn file<T: Channel>(to: &mut Vec<T>, m: &Message) -> Result<bool, DecodeError> {
+    if m.topic != T::DESC.topic {
         return Ok(false);
     }
-    to.push(decode(data, index)?);
+    to.push(decode_message(m.encoding, m.data, m.index)?);
     Ok(true)
 }
 
@@ -88,7 +97,7 @@ pub fn read_mcap(path: &Path) -> Result<McapContents, ReportError> {
                 break;
             }
         };
-        out.add(&msg.channel.topic, &msg.data, index)
+        out.add(&msg.channel, &msg.data, index)
             .map_err(|source| ReportError::Decode {
                 path: path.to_path_buf(),
                 source,

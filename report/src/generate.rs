@@ -17,6 +17,8 @@ struct Run {
     scenario: Scenario,
     summary: Option<RunSummary>,
     trajectory: Trajectory,
+    /// The samples of `run.mcap`, when the figures come from it.
+    log: Option<export::McapContents>,
     info: FigureInfo,
     /// Things the report cannot show, so far.
     notes: Vec<String>,
@@ -35,7 +37,7 @@ impl Run {
         let scenario = Scenario::load(&scenario_path)?;
         let summary = RunSummary::read(dir)?;
         let mut notes = Vec::new();
-        let trajectory = read_trajectory(dir, &mut notes)?;
+        let (trajectory, log) = read_trajectory(dir, &mut notes)?;
         if trajectory.is_empty() {
             notes.push("the trajectory has no periods: the figures are empty".to_string());
         }
@@ -44,6 +46,7 @@ impl Run {
             scenario,
             summary,
             trajectory,
+            log,
             info,
             notes,
         })
@@ -64,7 +67,7 @@ pub fn generate(dir: &Path) -> Result<Report, ReportError> {
         match draw_timing(dir, &run, &fig_dir)? {
             Some(f) => figures.push(f),
             None => run.notes.push(
-                "measurement.csv or command.csv is missing: no timing histograms".to_string(),
+                "no measurements and commands (run.mcap, or measurement.csv and command.csv): no timing histograms".to_string(),
             ),
         }
     }
@@ -84,12 +87,16 @@ pub fn generate(dir: &Path) -> Result<Report, ReportError> {
     })
 }
 
-/// The trajectory from `trajectory.csv`, or joined from `run.mcap` when the
-/// CSV is missing.
-fn read_trajectory(dir: &Path, notes: &mut Vec<String>) -> Result<Trajectory, ReportError> {
+/// The trajectory from `trajectory.csv` where the run wrote one (an
+/// in-process run, or `pipeline.csv = true`), else joined from `run.mcap`,
+/// whose samples are returned too.
+fn read_trajectory(
+    dir: &Path,
+    notes: &mut Vec<String>,
+) -> Result<(Trajectory, Option<export::McapContents>), ReportError> {
     let csv = dir.join("trajectory.csv");
     if csv.exists() {
-        return data::read_trajectory(&csv);
+        return Ok((data::read_trajectory(&csv)?, None));
     }
     let mcap = dir.join(logger_mcap::FILE_NAME);
     if mcap.exists() {
@@ -97,12 +104,11 @@ fn read_trajectory(dir: &Path, notes: &mut Vec<String>) -> Result<Trajectory, Re
         if let Some(why) = &contents.truncated {
             notes.push(format!("run.mcap is incomplete: {why}"));
         }
-        notes.push("trajectory.csv is missing; the figures are from run.mcap".to_string());
         let mut tr = Trajectory::default();
         for r in export::join(&contents) {
             tr.push(&r);
         }
-        return Ok(tr);
+        return Ok((tr, Some(contents)));
     }
     Err(ReportError::NotARun {
         dir: dir.to_path_buf(),
@@ -217,12 +223,33 @@ const TIMING_CAPTION: &str = "Histograms (log scales) from the logged stamps. Lo
 
 /// The timing histograms of a real-time run, or `None` when the topics'
 /// stamps are missing.
-fn draw_timing(dir: &Path, run: &Run, fig_dir: &Path) -> Result<Option<Figure>, ReportError> {
+/// Loop latency and tick lateness from the measurements and commands of
+/// the per-topic CSV files, else of `run.mcap`; `None` without either.
+fn read_timing(dir: &Path, run: &Run) -> Result<Option<data::Timing>, ReportError> {
+    let ts = run.scenario.timing.ts;
     let (m, c) = (dir.join("measurement.csv"), dir.join("command.csv"));
-    if !(m.exists() && c.exists()) {
+    if m.exists() && c.exists() {
+        return data::read_timing(&m, &c, ts).map(Some);
+    }
+    let Some(log) = &run.log else {
+        return Ok(None);
+    };
+    if log.measurements.is_empty() || log.commands.is_empty() {
         return Ok(None);
     }
-    let timing = data::read_timing(&m, &c, run.scenario.timing.ts)?;
+    let (m_seq, m_stamp): (Vec<u64>, Vec<u64>) =
+        log.measurements.iter().map(|m| (m.seq, m.stamp_ns)).unzip();
+    let (c_seq, c_stamp): (Vec<u64>, Vec<u64>) =
+        log.commands.iter().map(|c| (c.seq, c.stamp_ns)).unzip();
+    Ok(Some(data::timing_from_stamps(
+        &m_seq, &m_stamp, &c_seq, &c_stamp, ts,
+    )))
+}
+
+fn draw_timing(dir: &Path, run: &Run, fig_dir: &Path) -> Result<Option<Figure>, ReportError> {
+    let Some(timing) = read_timing(dir, run)? else {
+        return Ok(None);
+    };
     let summary = run.summary.as_ref();
     let notes = [
         percentiles_note(

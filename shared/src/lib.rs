@@ -9,6 +9,7 @@ pub mod config;
 pub mod digest;
 pub mod exit;
 pub mod galerkin;
+pub mod health;
 pub mod ipc;
 pub mod json;
 pub mod lemma;

@@ -312,14 +312,81 @@ impl RunInfo {
     }
 }
 
+const HEALTH_FLAGS: &[FlagDesc] = &[END_FLAG];
+
+sample! {
+    /// How one process is doing, published by every process of the run about once a second on `<prefix>/health/<role>` (history 1, safe overflow in every mode: a late subscriber receives the latest report, and a reader never holds the process back). The `*_window` fields and every percentile cover the last `window_ns`.
+    #[type_name("nbeam::Health")]
+    #[topic("health")]
+    #[flags(HEALTH_FLAGS)]
+    #[end_sample("the last report a process sends as it exits, flags = FLAG_END; its window runs from the previous report to the exit")]
+    pub struct Health {
+        /// Report number, from 0, +1 per report.
+        #[unit("report")]
+        pub seq: u64,
+        /// CLOCK_MONOTONIC when published.
+        #[unit("ns")]
+        pub stamp_ns: u64,
+        /// Length of the window that the `*_window` fields and all percentiles cover.
+        #[unit("ns")]
+        pub window_ns: u64,
+        /// Samples handled since the process started.
+        #[unit("count")]
+        pub handled: u64,
+        /// Samples handled in the window.
+        #[unit("count")]
+        pub handled_window: u64,
+        /// Handling time (input taken to output published) p50 in the window; 0 when nothing was handled.
+        #[unit("ns")]
+        pub handling_p50_ns: u64,
+        /// Handling time p99 in the window; 0 when nothing was handled.
+        #[unit("ns")]
+        pub handling_p99_ns: u64,
+        /// The process's CPU time since it started (CLOCK_PROCESS_CPUTIME_ID).
+        #[unit("ns")]
+        pub cpu_ns: u64,
+        /// Plant: periods run so far; 0 for the other roles.
+        #[unit("periods")]
+        pub periods: u64,
+        /// Plant: loop latency (command `k` received minus measurement `k` sent) p50 in the window; 0 otherwise.
+        #[unit("ns")]
+        pub loop_latency_p50_ns: u64,
+        /// Plant: loop latency p99 in the window; 0 otherwise.
+        #[unit("ns")]
+        pub loop_latency_p99_ns: u64,
+        /// Plant: tick lateness (actual minus scheduled tick, real time) p99 in the window; 0 otherwise.
+        #[unit("ns")]
+        pub tick_lateness_p99_ns: u64,
+        /// Plant: deadline misses so far; 0 otherwise.
+        #[unit("count")]
+        pub deadline_misses: u64,
+        /// Plant: deadline misses in the window; 0 otherwise.
+        #[unit("count")]
+        pub deadline_misses_window: u64,
+        /// How many times the supervisor restarted this role in this run.
+        #[unit("count")]
+        pub restarts: u32,
+        /// The role: 0 plant, 1 estimator, 2 controller, 3 logger.
+        #[unit("role")]
+        pub role: u32,
+        /// `FLAG_END` (bit 31) on the last report.
+        #[unit("bits")]
+        pub flags: u32,
+        /// Padding, 0.
+        #[unit("")]
+        pub _pad: u32,
+    }
+}
+
 /// Every sample type of the pipeline, in the order the tables list them.
-pub const DESCRIPTIONS: [SampleDesc; 6] = [
+pub const DESCRIPTIONS: [SampleDesc; 7] = [
     Measurement::DESC,
     PlantTruth::DESC,
     Estimate::DESC,
     Command::DESC,
     PlantStatus::DESC,
     RunInfo::DESC,
+    Health::DESC,
 ];
 
 impl Measurement {
@@ -382,7 +449,7 @@ mod tests {
 
     /// Every sample's size and field offsets, written out by hand: a foreign
     /// peer is built against these numbers, so changing one breaks the ABI.
-    const PINNED: [(&str, usize, &[PinnedField]); 6] = [
+    const PINNED: [(&str, usize, &[PinnedField]); 7] = [
         (
             "nbeam::Measurement",
             64,
@@ -462,6 +529,30 @@ mod tests {
                 ("safe_command", 40),
             ],
         ),
+        (
+            "nbeam::Health",
+            128,
+            &[
+                ("seq", 0),
+                ("stamp_ns", 8),
+                ("window_ns", 16),
+                ("handled", 24),
+                ("handled_window", 32),
+                ("handling_p50_ns", 40),
+                ("handling_p99_ns", 48),
+                ("cpu_ns", 56),
+                ("periods", 64),
+                ("loop_latency_p50_ns", 72),
+                ("loop_latency_p99_ns", 80),
+                ("tick_lateness_p99_ns", 88),
+                ("deadline_misses", 96),
+                ("deadline_misses_window", 104),
+                ("restarts", 112),
+                ("role", 116),
+                ("flags", 120),
+                ("_pad", 124),
+            ],
+        ),
     ];
 
     #[test]
@@ -532,6 +623,7 @@ mod tests {
             measurement_flags::READ_FAULT
         );
         assert_eq!(bit(&Measurement::DESC, "FLAG_END"), FLAG_END);
+        assert_eq!(bit(&Health::DESC, "FLAG_END"), FLAG_END);
         assert_eq!(
             bit(&PlantTruth::DESC, "DEADLINE_MISSED"),
             plant_flags::DEADLINE_MISSED
@@ -569,6 +661,7 @@ mod tests {
             assert_eq!(Command::type_name(), "nbeam::Command");
             assert_eq!(PlantStatus::type_name(), "nbeam::PlantStatus");
             assert_eq!(RunInfo::type_name(), "nbeam::RunInfo");
+            assert_eq!(Health::type_name(), "nbeam::Health");
         }
         for desc in DESCRIPTIONS {
             assert_eq!(desc.type_name, format!("nbeam::{}", desc.rust_name));

@@ -6,11 +6,13 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use nbeam_shared::config::ClockMode;
+use nbeam_shared::config::{ClockMode, DEFAULT_LIVE_LISTEN};
 use nbeam_shared::{ConfigError, Scenario};
 use nbeam_supervisor::node_dispatch;
 use nbeam_supervisor::scenarios;
 use nbeam_supervisor::{inproc, pipeline, summary, table2};
+
+mod top;
 
 /// Prescribed-time vibration control of a nanobeam: run the multi-process
 /// pipeline, simulate in-process, compare with the paper.
@@ -43,6 +45,11 @@ enum Command {
         /// Do not write the figures and index.html into the run directory.
         #[arg(long)]
         no_report: bool,
+        /// Stream the run to Foxglove or PlotJuggler over a Foxglove
+        /// WebSocket on ADDR (default 127.0.0.1:8765; docs/live.md says what
+        /// an address beyond loopback exposes).
+        #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_LISTEN)]
+        live: Option<String>,
     },
     /// Check a scenario without running the loop: validate it, start only its
     /// plant (or actuator) and compare the sample types it offers with the ABI.
@@ -75,6 +82,10 @@ enum Command {
         #[command(flatten)]
         what: AbiOutput,
     },
+    /// Watch the pipelines running on this host: each process's state, CPU,
+    /// rates and handling times, and the plant's loop, from their health
+    /// reports.
+    Top(top::TopArgs),
     /// Run one pipeline process (the supervisor starts these itself).
     #[command(hide = true)]
     Node(node_dispatch::NodeCommand),
@@ -245,6 +256,7 @@ fn run(
     out: PathBuf,
     json_out: bool,
     report: bool,
+    live: Option<String>,
 ) -> anyhow::Result<nbeam_shared::exit::Exit> {
     use std::io::IsTerminal;
     let scenario = load(config.as_ref())?;
@@ -253,6 +265,7 @@ fn run(
         duration,
         out,
         progress: !json_out && std::io::stderr().is_terminal(),
+        live,
     };
     let outcome = pipeline::run(&scenario, &options)?;
     if json_out {
@@ -279,6 +292,7 @@ fn check(config: Option<PathBuf>, out: PathBuf) -> anyhow::Result<()> {
     let options = pipeline::RunOptions {
         mode: None,
         duration: None,
+        live: None,
         out,
         progress: false,
     };
@@ -297,6 +311,7 @@ fn main() -> ExitCode {
         out: PathBuf::from("runs"),
         json: false,
         no_report: false,
+        live: None,
     });
     let result = match command {
         Command::Node(node) => return node.run(),
@@ -307,7 +322,8 @@ fn main() -> ExitCode {
             out,
             json,
             no_report,
-        } => match run(config, mode, duration, out, json, !no_report) {
+            live,
+        } => match run(config, mode, duration, out, json, !no_report, live) {
             Ok(code) => return code.into(),
             Err(e) => Err(e),
         },
@@ -321,6 +337,7 @@ fn main() -> ExitCode {
         Command::Report { run_dir } => report(&run_dir),
         Command::Export { run_dir, out, .. } => export(&run_dir, out.as_deref()),
         Command::Table2 { json, seeds } => table2(json, seeds),
+        Command::Top(args) => top::run(&args),
         Command::Abi { what } => {
             abi(&what);
             Ok(())

@@ -171,8 +171,9 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     });
     // Wait until the loop is running (the logger has joined 1000 periods),
     // however long the Python start took, then stall the controller.
-    let rows = |dir: &Path| {
-        std::fs::read_to_string(dir.join("trajectory.csv")).map_or(0, |t| t.lines().count())
+    let rows = |dir: &Path| match dir.join("run.mcap").exists() {
+        true => common::logged_periods(dir).len(),
+        false => 0,
     };
     let run_dir = wait_for(Duration::from_secs(15), Duration::from_millis(10), || {
         let dirs = std::fs::read_dir(&scratch.0)
@@ -235,22 +236,17 @@ fn a_nan_measurement_is_rejected_and_answered_with_the_safe_command() {
     assert_eq!(counters("controller")["rejected_non_finite"], 1, "{s:#}");
     assert!(s["metrics"]["settling_time"].is_number(), "still settles");
     let dir = PathBuf::from(s["run_dir"].as_str().expect("run dir"));
-    let commands = std::fs::read_to_string(dir.join("command.csv")).expect("command.csv");
-    let row: Vec<&str> = commands
-        .lines()
-        .find(|l| l.starts_with("500,"))
-        .expect("command 500")
-        .split(',')
-        .collect();
-    // seq,stamp_ns,u,d_hat,s,s2,flags
-    assert_eq!(row[2].parse::<f64>().expect("u"), 0.0, "the safe command");
-    let flags: u32 = row[6].parse().expect("flags");
-    assert_ne!(flags & nbeam_shared::samples::FLAG_INPUT_REJECTED, 0);
+    let log = common::logged(&dir);
+    let command = |k: u64| {
+        *log.commands
+            .iter()
+            .find(|c| c.seq == k)
+            .unwrap_or_else(|| panic!("command {k} is not in run.mcap"))
+    };
+    let c500 = command(500);
+    assert_eq!(c500.u, 0.0, "the safe command");
+    assert_ne!(c500.flags & nbeam_shared::samples::FLAG_INPUT_REJECTED, 0);
     // The estimator's state survived: the next commands are computed again.
-    let next = commands
-        .lines()
-        .find(|l| l.starts_with("501,"))
-        .expect("command 501");
-    let u_next: f64 = next.split(',').nth(2).expect("u").parse().expect("u");
-    assert!(u_next.is_finite() && u_next != 0.0, "command 501: {next}");
+    let next = command(501);
+    assert!(next.u.is_finite() && next.u != 0.0, "command 501: {next:?}");
 }

@@ -10,7 +10,7 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use common::faults::{
-    assert_log_complete_through, assert_next_run_succeeds, seqs, signal, wait_for_rows, Prng, Run,
+    assert_log_complete_through, assert_next_run_succeeds, signal, wait_for_rows, Prng, Run,
     ADAPTIVE, EXIT_PROCESS_FAILED, LOGGER_LOSS_BOUND, REALTIME_S, REALTIME_TICKS, ROLES,
 };
 use common::{children_matching, config_with, exclusive, wait_for, Scratch};
@@ -100,7 +100,7 @@ fn kill_role_at_random_tick(role: &str, seed: u64) {
         // Without its report the supervisor reads the log on disk (the
         // shortest of its files), short of the plant's last period by at
         // most the unflushed tail.
-        let rows = seqs(&run_dir.join("trajectory.csv"));
+        let rows = common::logged_periods(&run_dir);
         assert!(through < rows.len() as u64, "{context}");
         let ticks = p["ticks"].as_u64().expect("ticks");
         assert!(
@@ -197,7 +197,11 @@ fn a_controller_restarted_on_failure_recovers_the_loop() {
     assert!(p["safe_command_periods"].as_u64().expect("safe") > 0 || lost < 10);
     // Commands flow again: from some period shortly after the failure to
     // the end, every period has its command.
-    let commands: BTreeSet<u64> = seqs(&run_dir.join("command.csv")).into_iter().collect();
+    let commands: BTreeSet<u64> = common::logged(&run_dir)
+        .commands
+        .iter()
+        .map(|c| c.seq)
+        .collect();
     let last_missing = (0..REALTIME_TICKS)
         .rev()
         .find(|q| !commands.contains(q))

@@ -75,11 +75,16 @@ fn realtime_run_loses_nothing_and_cleans_up_after_itself() {
     }
     // The run directory holds its record.
     let dir = std::path::Path::new(s["run_dir"].as_str().expect("run_dir"));
-    let record = ["scenario.toml", "summary.json", "trajectory.csv"];
+    let record = ["scenario.toml", "summary.json", "run.mcap"];
     assert_files_in(dir, &record);
-    assert_files_in(dir, &TOPIC_LOGS);
-    let rows = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory");
-    assert_eq!(rows.lines().count(), 2001);
+    // One log file: the CSV files only where `pipeline.csv` asks for them.
+    for csv in TOPIC_LOGS.iter().chain(&["trajectory.csv"]) {
+        assert!(
+            !dir.join(csv).exists(),
+            "{csv} written without pipeline.csv"
+        );
+    }
+    assert_eq!(common::logged_periods(dir), (0..2000).collect::<Vec<u64>>());
     // No process and no shared-memory resource outlives the run.
     assert_no_process_left(s, "realtime");
     let after = ipc_entries();

@@ -1,5 +1,7 @@
 //! Run reports: `run.mcap` read back with the `mcap` crate's own reader,
-//! what a killed logger leaves, the CSV export and the figures.
+//! what a killed logger leaves, the CSV export and the figures. The runs
+//! here set `pipeline.csv = true`, so that the CSV rows the logger writes
+//! from the samples themselves check the messages decoded from the file.
 
 mod common;
 
@@ -8,17 +10,42 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use common::{
-    assert_files_in, children_matching, exclusive, run_json, spawn_run, supervisor, supervisor_ok,
-    wait_for, wait_json, Scratch, TOPIC_LOGS,
+    assert_files_in, children_matching, config_with, exclusive, run_json, spawn_run, supervisor,
+    supervisor_ok, wait_for, wait_json, Scratch, TOPIC_LOGS,
 };
+use nbeam_logger::mcap_log::{codec, decode_message, CHANNELS};
+use nbeam_shared::samples::{Command, Estimate, Measurement, PlantTruth};
 use serde_json::Value;
 
 const TOPICS: [&str; 4] = ["measurement", "truth", "estimate", "command"];
 
-/// The arguments of a run of the adaptive scenario in `mode` for `seconds`.
-fn adaptive<'a>(mode: &'a str, seconds: &'a str) -> [&'a str; 5] {
-    let config = "../configs/paper-7.3-adaptive.toml";
+/// The adaptive scenario with the logger's CSV files switched on, in `dir`.
+fn adaptive_with_csv(dir: &Path) -> String {
+    let base = "../configs/paper-7.3-adaptive.toml";
+    config_with(dir, "adaptive-csv.toml", base, "[pipeline]\ncsv = true\n")
+}
+
+/// The arguments of a run of `config` in `mode` for `seconds`.
+fn adaptive<'a>(config: &'a str, mode: &'a str, seconds: &'a str) -> [&'a str; 5] {
     [config, "--mode", mode, "--duration", seconds]
+}
+
+/// The message `data` of `topic`, decoded as its channel's encoding says,
+/// as the fields of the sample by name (the form the CSV checks read).
+fn decoded(topic: &str, encoding: &str, data: &[u8]) -> Value {
+    fn as_json<T: nbeam_logger::mcap_log::Channel>(encoding: &str, data: &[u8]) -> Value {
+        let sample: T = decode_message(encoding, data, 0).expect("a sample of its channel");
+        let mut text = Vec::new();
+        codec::encode(&sample, &mut text);
+        serde_json::from_slice(&text).expect("JSON")
+    }
+    match topic {
+        "measurement" => as_json::<Measurement>(encoding, data),
+        "truth" => as_json::<PlantTruth>(encoding, data),
+        "estimate" => as_json::<Estimate>(encoding, data),
+        "command" => as_json::<Command>(encoding, data),
+        other => panic!("a message on {other}, which the logger does not write"),
+    }
 }
 
 /// A topic's CSV as rows keyed by `seq`, each row by column name.
@@ -112,14 +139,14 @@ fn read_messages(bytes: &[u8]) -> (Messages, Option<String>) {
     for msg in stream {
         match msg {
             Ok(m) => {
-                assert_eq!(m.channel.message_encoding, "json");
+                assert_eq!(m.channel.message_encoding, "cdr");
                 let schema = m
                     .channel
                     .schema
                     .as_ref()
                     .expect("every channel has a schema");
-                assert_eq!(schema.encoding, "jsonschema");
-                let v: Value = serde_json::from_slice(&m.data).expect("JSON message");
+                assert_eq!(schema.encoding, "ros2msg");
+                let v = decoded(&m.channel.topic, "cdr", &m.data);
                 by_topic.entry(m.channel.topic.clone()).or_default().push((
                     m.log_time,
                     m.publish_time,
@@ -143,7 +170,8 @@ fn run_dir_of(summary: &Value) -> PathBuf {
 fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-mcap");
-    let f = run_json(scratch.path(), &adaptive("lockstep", "1"));
+    let config = adaptive_with_csv(&scratch.0);
+    let f = run_json(scratch.path(), &adaptive(&config, "lockstep", "1"));
     let s = &f.summary;
     assert_eq!(f.code, Some(0), "{s:#}");
     let steps = s["steps"].as_u64().expect("steps");
@@ -170,8 +198,12 @@ fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
         assert_eq!(*count, steps, "channel {}", summary.channels[id].topic);
     }
     for schema in summary.schemas.values() {
-        let v: Value = serde_json::from_slice(&schema.data).expect("schema is JSON");
-        assert_eq!(v["type"], "object", "{}", schema.name);
+        let desc = CHANNELS
+            .iter()
+            .find(|d| nbeam_logger::mcap_log::cdr::type_name(d) == schema.name)
+            .unwrap_or_else(|| panic!("schema {} is no channel's", schema.name));
+        let text = std::str::from_utf8(&schema.data).expect("a ros2msg definition is text");
+        assert_eq!(text, nbeam_logger::mcap_log::cdr::definition(desc));
     }
 
     // Every message, streamed, against the CSV rows the logger wrote.
@@ -227,7 +259,8 @@ fn lockstep_run_writes_an_mcap_with_every_sample_of_every_topic() {
 fn a_killed_logger_leaves_every_flushed_chunk_readable() {
     let _machine = exclusive();
     let scratch = Scratch::new("report-kill");
-    let child = spawn_run(scratch.path(), &adaptive("realtime", "4"));
+    let config = adaptive_with_csv(&scratch.0);
+    let child = spawn_run(scratch.path(), &adaptive(&config, "realtime", "4"));
 
     // Wait for the logger, then for a few chunks to reach the file.
     let pid = wait_for(Duration::from_secs(20), Duration::from_millis(10), || {
@@ -237,7 +270,11 @@ fn a_killed_logger_leaves_every_flushed_chunk_readable() {
         logger.ok_or("no logger process appeared".to_string())
     });
     let mcap_path = || -> Option<PathBuf> {
-        let dir = std::fs::read_dir(&scratch.0).ok()?.flatten().next()?.path();
+        let dir = std::fs::read_dir(&scratch.0)
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| p.is_dir())?;
         Some(dir.join("run.mcap"))
     };
     let started = Instant::now();

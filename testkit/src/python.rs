@@ -1,7 +1,8 @@
 //! The Python interpreter with the iceoryx2 package for the Python-actuator
 //! tests: `NBEAM_PYTHON` if set, else the checkout's `.venv`, made on first
-//! use (`python3 -m venv .venv`, then `pip install iceoryx2==0.10.0`, the
-//! version of the Rust crate). Where Python exists but the environment cannot
+//! use (`python3 -m venv .venv`, then `pip install` of [`PACKAGES`]: iceoryx2
+//! at the version of the Rust crate, and the clients the tests read the
+//! pipeline's output with). Where Python exists but the environment cannot
 //! be made, the tests fail with the reason instead of being skipped.
 
 use std::path::{Path, PathBuf};
@@ -11,10 +12,29 @@ use std::sync::Mutex;
 /// The iceoryx2 Python package matching the Rust crate.
 pub const ICEORYX2_PACKAGE: &str = "iceoryx2==0.10.0";
 
+/// Every package the tests' `.venv` holds: iceoryx2 for the Python
+/// actuator, `websockets` for the Foxglove-protocol and Chromium
+/// DevTools clients, `mcap` and `mcap-ros2-support` to read `run.mcap` as a
+/// third party does.
+pub const PACKAGES: [&str; 4] = [
+    ICEORYX2_PACKAGE,
+    "websockets==17.4",
+    "mcap==1.6.0",
+    "mcap-ros2-support==0.6.0",
+];
+
+/// The module each of [`PACKAGES`] is imported as, in the same order.
+const MODULES: [&str; 4] = ["iceoryx2", "websockets", "mcap", "mcap_ros2"];
+
 /// Whether `python` can import iceoryx2.
 pub fn has_iceoryx2(python: &str) -> bool {
+    imports(python, &MODULES[..1])
+}
+
+/// Whether `python` can import every one of `modules`.
+fn imports(python: &str, modules: &[&str]) -> bool {
     Command::new(python)
-        .args(["-c", "import iceoryx2"])
+        .args(["-c", &format!("import {}", modules.join(", "))])
         .output()
         .is_ok_and(|o| o.status.success())
 }
@@ -39,12 +59,12 @@ fn run(cmd: &mut Command, what: &str) -> Result<(), String> {
     }
 }
 
-/// Make `<workspace>/.venv` with the iceoryx2 package, unless it has it.
+/// Make `<workspace>/.venv` with [`PACKAGES`], unless it has them.
 fn ensure_venv(workspace: &Path) -> Result<PathBuf, String> {
     let venv = workspace.join(".venv");
     let python = venv.join("bin/python");
     let py = python.display().to_string();
-    if python.is_file() && has_iceoryx2(&py) {
+    if python.is_file() && imports(&py, &MODULES) {
         return Ok(python);
     }
     if !python.is_file() {
@@ -54,14 +74,17 @@ fn ensure_venv(workspace: &Path) -> Result<PathBuf, String> {
         )?;
     }
     run(
-        Command::new(&python).args(["-m", "pip", "install", "-q", ICEORYX2_PACKAGE]),
-        &format!("pip install {ICEORYX2_PACKAGE} into .venv (needs PyPI)"),
+        Command::new(&python)
+            .args(["-m", "pip", "install", "-q"])
+            .args(PACKAGES),
+        &format!("pip install {} into .venv (needs PyPI)", PACKAGES.join(" ")),
     )?;
-    if has_iceoryx2(&py) {
+    if imports(&py, &MODULES) {
         Ok(python)
     } else {
         Err(format!(
-            "{py} still cannot import iceoryx2 after installing it"
+            "{py} still cannot import {} after installing them",
+            MODULES.join(", ")
         ))
     }
 }
@@ -72,7 +95,11 @@ fn ensure_venv(workspace: &Path) -> Result<PathBuf, String> {
 pub fn interpreter(workspace: &Path) -> Option<String> {
     static MAKING: Mutex<()> = Mutex::new(());
     if let Ok(p) = std::env::var("NBEAM_PYTHON") {
-        assert!(has_iceoryx2(&p), "NBEAM_PYTHON={p} cannot import iceoryx2");
+        assert!(
+            imports(&p, &MODULES),
+            "NBEAM_PYTHON={p} cannot import {}",
+            MODULES.join(", ")
+        );
         return Some(p);
     }
     if !python3_exists() {
@@ -82,6 +109,9 @@ pub fn interpreter(workspace: &Path) -> Option<String> {
     let _guard = MAKING.lock().unwrap_or_else(|e| e.into_inner());
     match ensure_venv(workspace) {
         Ok(p) => Some(p.display().to_string()),
-        Err(why) => panic!("the Python actuator tests need .venv with {ICEORYX2_PACKAGE}: {why}"),
+        Err(why) => panic!(
+            "the Python tests need .venv with {}: {why}",
+            PACKAGES.join(" ")
+        ),
     }
 }

@@ -152,6 +152,7 @@ pub fn pipeline_trial(scenario: &Scenario, dir: &Path) -> (Trial, Option<PathBuf
         duration: None,
         out: dir.to_path_buf(),
         progress: false,
+        live: None,
     };
     let mut run_dir = None;
     let trial = guarded(|| match pipeline::run(scenario, &options) {

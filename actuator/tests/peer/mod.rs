@@ -71,6 +71,7 @@ fn place(tag: &str, mode: &str, steps: u64) -> Place {
         scenario: run_dir.join("scenario.toml"),
         prefix: format!("nbeam-test/contract-{tag}/{}", std::process::id()),
         run_dir,
+        restarts: 0,
     };
     Place { args, scenario }
 }

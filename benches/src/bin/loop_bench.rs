@@ -189,6 +189,7 @@ fn pipeline_row(
         duration: None,
         out: run_dir.to_path_buf(),
         progress: false,
+        live: None,
     };
     let outcome =
         pipeline::run(&s, &options).with_context(|| format!("pipeline at {rate} Hz, {name}"))?;

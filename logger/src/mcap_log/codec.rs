@@ -88,6 +88,12 @@ pub enum Problem {
     Missing,
     #[error("{found} where {expected} is expected")]
     WrongType { expected: String, found: String },
+    #[error("{found} bytes where a CDR message of this channel has {expected}")]
+    Length { found: usize, expected: usize },
+    #[error("encapsulation {0:02x?} where little-endian CDR (00 01) is expected")]
+    Encapsulation([u8; 2]),
+    #[error("message encoding `{0}`, which this build does not read (it reads `cdr` and `json`)")]
+    Encoding(String),
 }
 
 /// The sample of type `T` that the JSON message `data` holds; `index` is the

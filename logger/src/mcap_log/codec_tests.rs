@@ -109,6 +109,43 @@ fn decode_of_encode_keeps_every_value_bit_for_bit() {
     assert_round_trips::<Command>(&mut cases, 2000);
 }
 
+/// CDR keeps every value bit for bit, NaN payloads included; padding
+/// comes back zero.
+fn assert_cdr_round_trips<T: Described + std::fmt::Debug>(cases: &mut Cases, n: usize) {
+    for k in 0..n {
+        let s: T = cases.sample();
+        let mut message = Vec::new();
+        super::cdr::encode(&s, &mut message);
+        assert_eq!(message.len(), super::cdr::message_len(&T::DESC));
+        let back: T = super::cdr::decode(&message, k as u64).expect("decodes");
+        let (a, b) = (s.as_bytes(), back.as_bytes());
+        for f in T::DESC.fields {
+            for (x, y) in fields::elements(f, a).zip(fields::elements(f, b)) {
+                let ok = match (x, y) {
+                    _ if f.is_padding() => y == Element::Integer(0),
+                    (Element::Float(x), Element::Float(y)) => x.to_bits() == y.to_bits(),
+                    (x, y) => x == y,
+                };
+                assert!(
+                    ok,
+                    "{}.{}: {x:?} came back as {y:?}",
+                    T::DESC.type_name,
+                    f.name
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn cdr_decode_of_encode_keeps_every_bit() {
+    let mut cases = Cases::new(13);
+    assert_cdr_round_trips::<Measurement>(&mut cases, 2000);
+    assert_cdr_round_trips::<PlantTruth>(&mut cases, 2000);
+    assert_cdr_round_trips::<Estimate>(&mut cases, 2000);
+    assert_cdr_round_trips::<Command>(&mut cases, 2000);
+}
+
 #[test]
 fn messages_hold_the_value_fields_in_order_without_padding() {
     let e = Estimate {

@@ -47,7 +47,7 @@ fn log_measurements(log: &mut McapLog, periods: Range<u64>, flush_every: Option<
 }
 
 #[test]
-fn schemas_have_one_property_per_value_field_with_its_type_and_unit() {
+fn json_schemas_of_older_files_have_one_property_per_value_field_with_its_type_and_unit() {
     for desc in CHANNELS {
         let s = schema_of(desc.topic).expect("known topic");
         assert_eq!(
@@ -131,7 +131,14 @@ fn finished_file_has_a_summary_and_every_message() {
         let msg = msg.expect("message");
         assert_eq!(msg.channel.topic, "measurement");
         assert_eq!(msg.log_time, 1_000_000 + k as u64 * 1_000);
-        let m: Measurement = decode(&msg.data, k as u64).expect("a measurement");
+        assert_eq!(
+            (
+                msg.channel.message_encoding.as_str(),
+                msg.channel.schema.as_ref().map(|s| s.encoding.as_str())
+            ),
+            ("cdr", Some("ros2msg"))
+        );
+        let m: Measurement = decode_message("cdr", &msg.data, k as u64).expect("a measurement");
         assert_eq!(m, measurement(k as u64));
         n += 1;
     }
@@ -159,7 +166,7 @@ fn an_unfinished_file_keeps_its_flushed_chunks() {
     let mut n = 0u64;
     for msg in stream {
         let msg = msg.expect("the file ends at a chunk boundary");
-        let m: Measurement = decode(&msg.data, n).expect("a measurement");
+        let m: Measurement = decode_message("cdr", &msg.data, n).expect("a measurement");
         assert_eq!(m.seq, n);
         n += 1;
     }

@@ -9,8 +9,11 @@ use std::path::{Path, PathBuf};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
 
-use super::schema::{schema, Channel, CHANNELS};
-use super::{codec, McapLogError, CHUNK_SIZE, FILE_NAME};
+use super::schema::{Channel, CHANNELS};
+use super::{cdr, McapLogError, CHUNK_SIZE, FILE_NAME};
+
+/// The chunks' zstd level.
+pub const ZSTD_LEVEL: u32 = 1;
 
 /// `mcap` library string in the file header.
 const LIBRARY: &str = concat!("nbeam-logger ", env!("CARGO_PKG_VERSION"));
@@ -64,8 +67,21 @@ impl McapLog {
 
     /// Write `sample` as a message of its channel, timed by its `stamp_ns`.
     pub fn log<T: Channel>(&mut self, sample: &T) -> Result<(), McapLogError> {
-        self.buf.clear();
-        codec::encode(sample, &mut self.buf);
+        let mut buf = std::mem::take(&mut self.buf);
+        buf.clear();
+        cdr::encode(sample, &mut buf);
+        let written = self.log_encoded(sample, &buf);
+        self.buf = buf;
+        written
+    }
+
+    /// Write `message`, the CDR message of `sample` (see [`cdr::encode`]),
+    /// for a caller that sends the same bytes elsewhere too.
+    pub fn log_encoded<T: Channel>(
+        &mut self,
+        sample: &T,
+        message: &[u8],
+    ) -> Result<(), McapLogError> {
         let header = MessageHeader {
             channel_id: self.channels[T::INDEX],
             // The record's sequence is 32 bits; `seq` itself is in the message.
@@ -74,7 +90,7 @@ impl McapLog {
             publish_time: sample.stamp_ns(),
         };
         self.writer
-            .write_to_known_channel(&header, &self.buf)
+            .write_to_known_channel(&header, message)
             .map_err(writing(&self.path))
     }
 
@@ -102,6 +118,10 @@ fn open_writer(path: &Path) -> Result<Writer<File>, McapLogError> {
     })?;
     WriteOptions::new()
         .compression(Some(Compression::Zstd))
+        // zstd's fastest level: at its default (3) compression was half of
+        // the logger's CPU in lockstep; level 1 costs about as much as LZ4
+        // and keeps the file 15 % smaller (2.4 MB for 10 000 periods).
+        .compression_level(ZSTD_LEVEL)
         .chunk_size(Some(CHUNK_SIZE))
         // Chunks are built in memory and written whole, so the file
         // never holds half a chunk (see the module comment).
@@ -146,13 +166,16 @@ fn add_channels(
 ) -> Result<[u16; CHANNELS.len()], mcap::McapError> {
     let mut ids = [0u16; CHANNELS.len()];
     for (id, channel) in ids.iter_mut().zip(&CHANNELS) {
-        let schema = schema(channel).to_string();
-        let schema_id = writer.add_schema(channel.type_name, "jsonschema", schema.as_bytes())?;
+        let schema_id = writer.add_schema(
+            &cdr::type_name(channel),
+            cdr::SCHEMA_ENCODING,
+            cdr::definition(channel).as_bytes(),
+        )?;
         let meta = BTreeMap::from([(
             "iceoryx2_service".to_string(),
             format!("{prefix}/{}", channel.topic),
         )]);
-        *id = writer.add_channel(schema_id, channel.topic, "json", &meta)?;
+        *id = writer.add_channel(schema_id, channel.topic, cdr::MESSAGE_ENCODING, &meta)?;
     }
     Ok(ids)
 }

@@ -22,11 +22,18 @@ use nbeam_shared::{Coefficients, Role, Scenario};
 
 pub use counts::TopicCounts;
 
-use crate::mcap_log::{RunInfo, TOPICS};
+use crate::live::{self, LiveReport, LiveServer, ServedChannel};
+use crate::mcap_log::{RunInfo, CHANNELS, TOPICS};
 use crate::{Metrics, MetricsAccumulator, MetricsSpec};
-use recorder::{Recorder, Taps};
+use nbeam_shared::health::HealthInlet;
+use nbeam_shared::health::{HealthMeter, HealthOutlet};
+use nbeam_shared::samples::{Described, Health as HealthSample};
+use recorder::{Outputs, OwnHealth, Recorder, Taps};
 
 pub const ROLE: Role = Role::Logger;
+
+/// The live stream's channel of health reports, after the sample channels.
+pub const HEALTH_CHANNEL: usize = CHANNELS.len();
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LoggerReport {
@@ -44,6 +51,9 @@ pub struct LoggerReport {
     pub trajectory_digest: String,
     /// State after the last period (from the plant's end marker) and the last `K̂1`.
     pub final_state: FinalState,
+    /// What the live stream served, when the run had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveReport>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
@@ -85,6 +95,41 @@ fn metrics_for(scenario: &Scenario, with_truth: bool) -> MetricsAccumulator {
     ))
 }
 
+/// The live stream's server, when the scenario asks for one: every sample
+/// channel, decimated as each client asks, and the processes' health
+/// reports (channel [`HEALTH_CHANNEL`], never decimated).
+fn start_live(scenario: &Scenario, run: &RunInfo) -> anyhow::Result<Option<LiveServer>> {
+    let Some(config) = &scenario.pipeline.live else {
+        return Ok(None);
+    };
+    let mut channels: Vec<ServedChannel> = CHANNELS
+        .iter()
+        .zip(0u32..)
+        .map(|(desc, id)| ServedChannel {
+            advertised: live::channel_of(desc, id),
+            decimated: true,
+        })
+        .collect();
+    channels.push(ServedChannel {
+        advertised: live::channel_of(&HealthSample::DESC, HEALTH_CHANNEL as u32),
+        decimated: false,
+    });
+    let metadata = [
+        ("scenario", run.scenario.as_str()),
+        ("mode", run.mode.as_str()),
+        ("prefix", run.prefix.as_str()),
+    ];
+    let server = LiveServer::start(
+        &config.listen,
+        config.backlog,
+        &format!("nbeam {}", run.prefix),
+        &metadata,
+        channels,
+    )?;
+    eprintln!("logger: live stream on ws://{}/", server.local_addr());
+    Ok(Some(server))
+}
+
 /// Subscribe, record the run, and report on it.
 fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> {
     let started = monotonic_ns();
@@ -124,9 +169,25 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
         }),
     };
 
+    let run = run_info(args, scenario);
+    let live = start_live(scenario, &run)?;
+    // Only a live stream forwards the health reports.
+    let health_inlets = match live {
+        Some(_) => Role::ALL
+            .iter()
+            .map(|&r| HealthInlet::open(&node, prefix, r))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => Vec::new(),
+    };
+    let outputs = Outputs {
+        dir: &args.run_dir,
+        run: &run,
+        csv: scenario.pipeline.csv,
+        live,
+        health_inlets,
+    };
     let mut recorder = Recorder::create(
-        &args.run_dir,
-        &run_info(args, scenario),
+        outputs,
         taps,
         metrics_for(scenario, with_truth),
         with_truth,
@@ -134,8 +195,14 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
     )?;
     let mut process = ProcessReport::new(ROLE);
     process.apply_settings(&settings);
-    let ended_by = recorder.run(&mut process, wait)?;
-    recorder.finish(process, started, ended_by)
+    let mut health = OwnHealth {
+        meter: HealthMeter::new(ROLE, args.restarts),
+        outlet: HealthOutlet::open_or_warn(&node, prefix, ROLE),
+    };
+    let ended_by = recorder.run(&mut process, &mut health, wait)?;
+    let report = recorder.finish(process, started, ended_by);
+    health.publish_final();
+    report
 }
 
 #[cfg(test)]
@@ -212,6 +279,7 @@ mod tests {
                 x2: 3e-6,
                 k1_hat: 97.4,
             },
+            live: None,
         }
     }
 

@@ -1,13 +1,15 @@
-//! The logger's loop: take every waiting sample of every topic, write it to
-//! its CSV file and the MCAP file, join complete periods into records for
-//! the trajectory and the metrics, flush on schedule, and stop when every
-//! producer has sent its end marker.
+//! The logger's loop: take every waiting sample of every topic, encode it
+//! once as CDR for the MCAP file and the live stream (and write its CSV
+//! row where `pipeline.csv` asks for one), join complete periods into
+//! records for the metrics (and `trajectory.csv`), flush on schedule, and
+//! stop when every producer has sent its end marker.
 
 use std::path::Path;
 
 use anyhow::Context;
 
 use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::health::{HealthInlet, HealthMeter, HealthOutlet};
 use nbeam_shared::ipc::{IpcError, Tap, Wake};
 use nbeam_shared::node::{ns_histogram, Percentiles, ProcessReport};
 use nbeam_shared::record::StepRecord;
@@ -18,7 +20,8 @@ use super::join::Joiner;
 use super::topics::Topic;
 use super::{FinalState, LoggerReport};
 use crate::csv::{CsvFile, RecordWriter};
-use crate::mcap_log::{Channel, McapLog, RunInfo, TOPICS};
+use crate::live::LiveServer;
+use crate::mcap_log::{cdr, Channel, McapLog, RunInfo, TOPICS};
 use crate::MetricsAccumulator;
 
 /// The subscriptions to the four topics.
@@ -29,26 +32,86 @@ pub(super) struct Taps {
     pub commands: Tap<Command>,
 }
 
-/// Where the joined records go: the metrics and `trajectory.csv`.
+/// Where the joined records go: the metrics and, when asked for,
+/// `trajectory.csv`.
 struct Steps {
     metrics: MetricsAccumulator,
-    trajectory: RecordWriter,
+    trajectory: Option<RecordWriter>,
 }
 
 impl Steps {
     fn record(&mut self, r: &StepRecord) -> anyhow::Result<()> {
         self.metrics.push(r);
-        self.trajectory.write(r).context("writing trajectory.csv")
+        match &mut self.trajectory {
+            Some(t) => t.write(r).context("writing trajectory.csv"),
+            None => Ok(()),
+        }
     }
+}
+
+/// The CSV files `pipeline.csv = true` asks for.
+struct CsvFiles {
+    /// Each topic's file, in [`TOPICS`] order.
+    topics: [CsvFile; 4],
+}
+
+impl CsvFiles {
+    fn create(dir: &Path) -> anyhow::Result<(CsvFiles, RecordWriter)> {
+        let topics = [
+            topic_csv::<Measurement>(dir)?,
+            topic_csv::<PlantTruth>(dir)?,
+            topic_csv::<Estimate>(dir)?,
+            topic_csv::<Command>(dir)?,
+        ];
+        let trajectory_path = dir.join("trajectory.csv");
+        let trajectory = RecordWriter::create(&trajectory_path)
+            .with_context(|| format!("creating {}", trajectory_path.display()))?;
+        Ok((CsvFiles { topics }, trajectory))
+    }
+}
+
+/// The logger's own health reports.
+pub(super) struct OwnHealth {
+    pub meter: HealthMeter,
+    pub outlet: Option<HealthOutlet>,
+}
+
+impl OwnHealth {
+    fn publish_due(&mut self, now: u64) {
+        if let Some(out) = &mut self.outlet {
+            out.publish_due(&mut self.meter, now);
+        }
+    }
+
+    /// The last report, which says the logger ends on purpose.
+    pub fn publish_final(&mut self) {
+        if let Some(out) = &mut self.outlet {
+            out.publish(&self.meter.final_report(monotonic_ns()));
+        }
+    }
+}
+
+/// Where the files go and which the run asks for.
+pub(super) struct Outputs<'a> {
+    pub dir: &'a Path,
+    pub run: &'a RunInfo,
+    pub csv: bool,
+    pub live: Option<LiveServer>,
+    /// The processes' health reports, which the live stream forwards.
+    pub health_inlets: Vec<HealthInlet>,
 }
 
 /// Everything the loop writes to, and what it has learnt of the run.
 pub(super) struct Recorder {
     taps: Taps,
-    /// Each topic's CSV file and sequence check, in [`TOPICS`] order.
-    csv: [CsvFile; 4],
+    csv: Option<CsvFiles>,
+    /// Each topic's sequence check, in [`TOPICS`] order.
     checks: [SeqCheck; 4],
     mcap: McapLog,
+    live: Option<LiveServer>,
+    health_inlets: Vec<HealthInlet>,
+    /// The CDR message of the sample at hand.
+    message: Vec<u8>,
     joiner: Joiner,
     steps: Steps,
     final_state: FinalState,
@@ -62,30 +125,30 @@ fn topic_csv<T: Topic>(dir: &Path) -> anyhow::Result<CsvFile> {
 }
 
 impl Recorder {
-    /// Create the run's files in `dir`.
+    /// Create the run's files.
     pub fn create(
-        dir: &Path,
-        run: &RunInfo,
+        out: Outputs,
         taps: Taps,
         metrics: MetricsAccumulator,
         truth_expected: bool,
         flush_every_ns: u64,
     ) -> anyhow::Result<Recorder> {
-        let csv = [
-            topic_csv::<Measurement>(dir)?,
-            topic_csv::<PlantTruth>(dir)?,
-            topic_csv::<Estimate>(dir)?,
-            topic_csv::<Command>(dir)?,
-        ];
-        let trajectory_path = dir.join("trajectory.csv");
-        let trajectory = RecordWriter::create(&trajectory_path)
-            .with_context(|| format!("creating {}", trajectory_path.display()))?;
-        let mcap = McapLog::create(dir, run)?;
+        let (csv, trajectory) = match out.csv {
+            true => {
+                let (files, trajectory) = CsvFiles::create(out.dir)?;
+                (Some(files), Some(trajectory))
+            }
+            false => (None, None),
+        };
+        let mcap = McapLog::create(out.dir, out.run)?;
         Ok(Recorder {
             taps,
             csv,
             checks: [SeqCheck::default(); 4],
             mcap,
+            live: out.live,
+            health_inlets: out.health_inlets,
+            message: Vec::with_capacity(128),
             joiner: Joiner::new(truth_expected),
             steps: Steps {
                 metrics,
@@ -98,10 +161,11 @@ impl Recorder {
     }
 
     /// Record until every producer has ended or termination is requested;
-    /// returns how the run ended.
+    /// returns how the run ended. `health` reports on the way.
     pub fn run(
         &mut self,
         report: &mut ProcessReport,
+        health: &mut OwnHealth,
         mut wait: impl FnMut() -> Result<Wake, IpcError>,
     ) -> anyhow::Result<&'static str> {
         let mut handling = ns_histogram();
@@ -110,13 +174,14 @@ impl Recorder {
             let batch_start = monotonic_ns();
             let handled = self.receive_all()?;
             self.record_ready()?;
-            if let Some(per_sample) = monotonic_ns()
-                .saturating_sub(batch_start)
-                .checked_div(handled)
-            {
+            let now = monotonic_ns();
+            if let Some(per_sample) = now.saturating_sub(batch_start).checked_div(handled) {
                 handling.saturating_record(per_sample);
                 report.handled += handled;
+                health.meter.record_handling(per_sample, handled);
             }
+            health.publish_due(now);
+            self.forward_health();
             self.flush_if_due()?;
             if self.all_ended() {
                 break "end of run";
@@ -156,14 +221,33 @@ impl Recorder {
             check.end(sample.seq());
             return Ok(false);
         }
-        self.csv[T::INDEX].write(&sample)?;
-        self.mcap.log(&sample)?;
+        self.message.clear();
+        cdr::encode(&sample, &mut self.message);
+        self.mcap.log_encoded(&sample, &self.message)?;
+        if let Some(live) = &self.live {
+            live.publish(T::INDEX, sample.stamp_ns(), &self.message);
+        }
+        if let Some(csv) = &mut self.csv {
+            csv.topics[T::INDEX].write(&sample)?;
+        }
         if check.accept(sample.seq()) {
             if let Some(slot) = self.joiner.slot(sample.seq()) {
                 sample.place(slot);
             }
         }
         Ok(true)
+    }
+
+    /// Put every health report that came on the live stream.
+    fn forward_health(&mut self) {
+        let Some(live) = &self.live else { return };
+        for inlet in &self.health_inlets {
+            while let Some(h) = inlet.try_receive() {
+                self.message.clear();
+                cdr::encode(&h, &mut self.message);
+                live.publish(super::HEALTH_CHANNEL, h.stamp_ns, &self.message);
+            }
+        }
     }
 
     fn record_ready(&mut self) -> anyhow::Result<()> {
@@ -177,10 +261,14 @@ impl Recorder {
             return Ok(());
         }
         self.next_flush_ns = now + self.flush_every_ns;
-        for file in &mut self.csv {
-            file.flush()?;
+        if let Some(csv) = &mut self.csv {
+            for file in &mut csv.topics {
+                file.flush()?;
+            }
         }
-        self.steps.trajectory.flush()?;
+        if let Some(t) = &mut self.steps.trajectory {
+            t.flush()?;
+        }
         self.mcap.flush()?;
         Ok(())
     }
@@ -206,15 +294,20 @@ impl Recorder {
         if self.checks.iter().any(|c| c.counts.received > 0) {
             self.joiner.drain_rest(|r| self.steps.record(r))?;
         }
-        for file in &mut self.csv {
-            file.finish()?;
+        if let Some(csv) = &mut self.csv {
+            for file in &mut csv.topics {
+                file.finish()?;
+            }
         }
         let Steps {
             metrics,
             trajectory,
         } = self.steps;
-        trajectory.finish().context("writing trajectory.csv")?;
+        if let Some(t) = trajectory {
+            t.finish().context("writing trajectory.csv")?;
+        }
         self.mcap.finish()?;
+        let live = self.live.as_ref().map(LiveServer::report);
         process.close(started_ns, ended_by);
         Ok(LoggerReport {
             process,
@@ -230,6 +323,7 @@ impl Recorder {
             metrics: metrics.finish(),
             trajectory_digest: metrics.digest().hex(),
             final_state: self.final_state,
+            live,
         })
     }
 }

@@ -47,6 +47,47 @@ pub struct PipelineConfig {
     /// The logger flushes its files at least this often (seconds).
     #[serde(default = "default_flush_interval")]
     pub flush_interval: f64,
+    /// The logger also writes the per-topic CSV files and `trajectory.csv`
+    /// as the run goes (else `supervisor export RUN --csv` makes them from
+    /// `run.mcap` afterwards).
+    #[serde(default)]
+    pub csv: bool,
+    /// The live stream (`[pipeline.live]`); absent: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub live: Option<LiveConfig>,
+}
+
+/// The logger's Foxglove WebSocket server (docs/live.md).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiveConfig {
+    /// `host:port` to listen on. Loopback by default: any other address
+    /// lets whoever reaches it read every sample of the run.
+    #[serde(default = "default_live_listen")]
+    pub listen: String,
+    /// Messages queued per client before the oldest are dropped (and
+    /// counted): a client that stalls never holds the logger back.
+    #[serde(default = "default_live_backlog")]
+    pub backlog: usize,
+}
+
+/// Where `supervisor run --live` listens when given no address.
+pub const DEFAULT_LIVE_LISTEN: &str = "127.0.0.1:8765";
+
+fn default_live_listen() -> String {
+    DEFAULT_LIVE_LISTEN.to_string()
+}
+fn default_live_backlog() -> usize {
+    4096
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        LiveConfig {
+            listen: default_live_listen(),
+            backlog: default_live_backlog(),
+        }
+    }
 }
 
 fn default_deadline_fraction() -> f64 {
@@ -75,6 +116,8 @@ impl Default for PipelineConfig {
             startup_timeout: default_startup_timeout(),
             input_timeout: default_input_timeout(),
             flush_interval: default_flush_interval(),
+            csv: false,
+            live: None,
         }
     }
 }

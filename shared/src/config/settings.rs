@@ -48,12 +48,13 @@ impl ProcessesConfig {
 /// The wait strategy a role uses when its section names none.
 pub fn default_wait(role: Role, mode: ClockMode) -> WaitStrategy {
     match (role, mode) {
-        // In real time a polling logger keeps its wake-ups off the loop's
-        // path (each publish then wakes only the next stage). In lockstep
-        // the logger waking on every sample keeps both vCPUs out of their
-        // idle halt, which makes every hand-off cheaper: a polling logger
-        // there halved the throughput.
-        (Role::Logger, ClockMode::Realtime) => WaitStrategy::Poll,
+        // A polling logger keeps its wake-ups off the loop's path: each
+        // publish then wakes only the next stage, and the logger takes what
+        // came in one batch every `poll_us`. Waking on every sample cost
+        // the logger 30-45 µs of CPU a period in lockstep (four wake-ups);
+        // polling, its whole work is 7-11 µs, with no loss of lockstep
+        // throughput measured side by side (docs/performance.md).
+        (Role::Logger, _) => WaitStrategy::Poll,
         (_, ClockMode::Realtime) => WaitStrategy::Hybrid,
         (_, ClockMode::Lockstep) => WaitStrategy::Event,
     }

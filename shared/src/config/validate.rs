@@ -57,6 +57,17 @@ impl Scenario {
         v.positive("pipeline.startup_timeout", p.startup_timeout);
         v.positive("pipeline.input_timeout", p.input_timeout);
         v.positive("pipeline.flush_interval", p.flush_interval);
+        if let Some(live) = &p.live {
+            if live.listen.parse::<std::net::SocketAddr>().is_err() {
+                v.problem(
+                    "pipeline.live.listen",
+                    "must be an IP address and port, e.g. \"127.0.0.1:8765\"",
+                );
+            }
+            if live.backlog == 0 {
+                v.problem("pipeline.live.backlog", "must be at least 1");
+            }
+        }
         for role in Role::ALL {
             if let Some(p) = self.processes.get(role) {
                 self.validate_process(v, role, p);

@@ -19,6 +19,10 @@ pub struct NodeArgs {
     /// Where the process writes its report.
     #[arg(long)]
     pub run_dir: PathBuf,
+    /// How many times the supervisor has restarted this role in this run
+    /// (0 for its first start); reported in the process's health.
+    #[arg(long, default_value_t = 0)]
+    pub restarts: u32,
 }
 
 /// A standalone process's command line.

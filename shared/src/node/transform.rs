@@ -11,6 +11,7 @@ use super::sequenced::{judge, Sequenced, Verdict};
 use super::NodeArgs;
 use crate::clock::monotonic_ns;
 use crate::config::{ClockMode, RoleSettings};
+use crate::health::{HealthMeter, HealthOutlet};
 use crate::ipc::{self, Delivery, Inlet, IpcError, Outlet, Wake};
 use crate::Scenario;
 
@@ -72,6 +73,7 @@ struct Progress {
     expected: u64,
     last_stamp_ns: u64,
     next_due_ns: Option<u64>,
+    health: HealthMeter,
 }
 
 /// Run a stage until the end marker or SIGTERM: block on the input's event
@@ -101,6 +103,7 @@ where
     // the same timeout) gives up on this one and blames it.
     let output = Delivery::for_mode_within(mode, input_timeout / 2);
     let outlet = Outlet::<O>::open(&node, &args.prefix, topics.1, output)?;
+    let mut health_out = HealthOutlet::open_or_warn(&node, &args.prefix, settings.role);
     let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
     // In real time the producer runs on the plant's schedule: the next
     // sample follows this one by one period.
@@ -115,6 +118,7 @@ where
         expected: 0,
         last_stamp_ns: 0,
         next_due_ns: None,
+        health: HealthMeter::new(settings.role, args.restarts),
     };
     let ended = loop {
         let allowed = patience(p.seen_any, startup, input_timeout);
@@ -134,12 +138,24 @@ where
         if let Some(e) = take_waiting(&inlet, &outlet, &mut t, &mut p, period_ns)? {
             break e;
         }
+        if let Some(out) = health_out.as_mut() {
+            out.publish_due(&mut p.health, monotonic_ns());
+        }
     };
+    if let Some(out) = health_out.as_mut() {
+        out.publish(&p.health.final_report(monotonic_ns()));
+    }
     let ended_by = match ended {
         Ended::EndOfRun => "end of run",
         Ended::Terminated => "terminated",
     };
-    Ok(finish(report, &p, started, ended_by))
+    let mut report = finish(report, &p, started, ended_by);
+    if let Some(out) = &health_out {
+        report
+            .counters
+            .insert("health_send_failures".to_string(), out.failed_sends());
+    }
+    Ok(report)
 }
 
 /// Step every sample waiting on `inlet`, in order; `Some` once the end
@@ -179,8 +195,9 @@ where
         p.last_stamp_ns = sample.stamp_ns();
         p.next_due_ns = period_ns.map(|ts| sample.stamp_ns() + ts);
         outlet.send((t.step)(&sample))?;
-        p.handling
-            .saturating_record(monotonic_ns().saturating_sub(taken));
+        let handling_ns = monotonic_ns().saturating_sub(taken);
+        p.handling.saturating_record(handling_ns);
+        p.health.record_handling(handling_ns, 1);
         p.handled += 1;
     }
     Ok(None)

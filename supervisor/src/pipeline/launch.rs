@@ -39,14 +39,16 @@ pub fn command_line(scenario: &Scenario, role: Role) -> anyhow::Result<Vec<Strin
     }
 }
 
-/// Spawn one role with the node arguments appended; its stdout and stderr go
-/// to `<run_dir>/<role>.log`.
+/// Spawn one role with the node arguments appended (`restarts`: how many
+/// times this role was started again in this run, 0 the first time); its
+/// stdout and stderr go to `<run_dir>/<role>.log`.
 pub fn spawn(
     scenario: &Scenario,
     role: Role,
     scenario_path: &Path,
     prefix: &str,
     run_dir: &Path,
+    restarts: u32,
 ) -> anyhow::Result<Process> {
     let argv = command_line(scenario, role)?;
     let log = run_dir.join(format!("{}.log", role.as_str()));
@@ -62,6 +64,8 @@ pub fn spawn(
         .arg(prefix)
         .arg("--run-dir")
         .arg(run_dir)
+        .arg("--restarts")
+        .arg(restarts.to_string())
         .env("NBEAM_PREFIX", prefix)
         .env("NBEAM_TS", format!("{:?}", scenario.timing.ts))
         .env("NBEAM_RUN_DIR", run_dir)

@@ -32,6 +32,9 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Stream the run live on this `host:port` (`--live`), overriding
+    /// `pipeline.live.listen`.
+    pub live: Option<String>,
 }
 
 use std::time::{Duration, Instant};
@@ -52,6 +55,10 @@ pub fn resolve(scenario: &Scenario, options: &RunOptions) -> Scenario {
     }
     if let Some(d) = options.duration {
         s.timing.duration = d;
+    }
+    if let Some(listen) = &options.live {
+        let live = s.pipeline.live.get_or_insert_with(Default::default);
+        live.listen.clone_from(listen);
     }
     if s.model.beam.is_some() {
         let c = crate::coefficients(&s);
@@ -115,13 +122,19 @@ impl RunPlace {
         })
     }
 
-    fn spawn(&self, resolved: &Scenario, role: Role) -> anyhow::Result<launch::Process> {
+    fn spawn(
+        &self,
+        resolved: &Scenario,
+        role: Role,
+        restarts: u32,
+    ) -> anyhow::Result<launch::Process> {
         launch::spawn(
             resolved,
             role,
             &self.scenario_path,
             &self.prefix,
             &self.run_dir,
+            restarts,
         )
     }
 
@@ -146,7 +159,7 @@ fn start_all(
 ) -> anyhow::Result<Vec<launch::Process>> {
     let mut processes = Vec::new();
     for role in ROLES {
-        match place.spawn(resolved, role) {
+        match place.spawn(resolved, role, 0) {
             Ok(p) => processes.push(p),
             Err(e) => {
                 watch::kill_all(&mut processes);
@@ -188,7 +201,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         return Err(place.abandon(&mut processes, e, "starting the pipeline"));
     }
     let rule = |role: Role| resolved.settings(role).restart;
-    let mut respawn = |role: Role| place.spawn(&resolved, role);
+    let mut respawn = |role: Role, restarts: u32| place.spawn(&resolved, role, restarts);
     let restarter = watch::Restarter {
         rule: &rule,
         spawn: &mut respawn,
@@ -268,7 +281,7 @@ pub fn check(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Vec<St
     let mut passed = vec![format!("scenario {} is valid", resolved.name)];
     let place = RunPlace::create(&resolved, &options.out, &format!("{}-check", resolved.name))?;
     let startup = Duration::from_secs_f64(resolved.pipeline.startup_timeout);
-    let mut plant = vec![place.spawn(&resolved, Role::Plant)?];
+    let mut plant = vec![place.spawn(&resolved, Role::Plant, 0)?];
     if let Err(e) = compat::check_plant(&place.prefix, &mut plant[0], startup) {
         return Err(place.abandon(&mut plant, e, "checking the plant's sample types"));
     }

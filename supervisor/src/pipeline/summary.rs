@@ -223,11 +223,45 @@ fn restart_summary(r: &Restart) -> RestartSummary {
     }
 }
 
-/// Without the logger's report (it died), the last period up to which every
-/// CSV of the log holds every period from 0. Each file is written in order
-/// and flushed on its own, so the shortest one decides; a last line cut short
-/// by the crash (no newline) does not count.
+/// Without the logger's report (it died), the last period up to which the
+/// log on disk holds every period from 0: from the complete chunks of
+/// `run.mcap`, or, where the run wrote CSV files too, the shortest of them.
 fn complete_through_on_disk(run_dir: &Path) -> Option<u64> {
+    complete_through_in_csv(run_dir).or_else(|| complete_through_in_mcap(run_dir))
+}
+
+/// The last period every topic of `run.mcap` holds from 0 without a gap.
+fn complete_through_in_mcap(run_dir: &Path) -> Option<u64> {
+    let path = run_dir.join(nbeam_logger::mcap_log::FILE_NAME);
+    let log = nbeam_report::export::read_mcap(&path).ok()?;
+    let seqs = |s: &mut dyn Iterator<Item = u64>| leading_run(s);
+    let mut counts = vec![
+        seqs(&mut log.measurements.iter().map(|m| m.seq)),
+        seqs(&mut log.estimates.iter().map(|e| e.seq)),
+        seqs(&mut log.commands.iter().map(|c| c.seq)),
+    ];
+    if !log.truths.is_empty() {
+        counts.push(seqs(&mut log.truths.iter().map(|t| t.seq)));
+    }
+    counts.into_iter().min().and_then(|n| n.checked_sub(1))
+}
+
+/// How many of `0, 1, 2, ...` the sequence numbers begin with.
+fn leading_run(seqs: &mut dyn Iterator<Item = u64>) -> u64 {
+    let mut n = 0;
+    for seq in seqs {
+        if seq != n {
+            break;
+        }
+        n += 1;
+    }
+    n
+}
+
+/// The CSV files are written in order and flushed on their own, so the
+/// shortest one decides; a last line cut short by the crash (no newline)
+/// does not count. `None` when the run wrote none.
+fn complete_through_in_csv(run_dir: &Path) -> Option<u64> {
     ["trajectory", "measurement", "truth", "estimate", "command"]
         .iter()
         .filter_map(|name| std::fs::read_to_string(run_dir.join(format!("{name}.csv"))).ok())
@@ -262,6 +296,14 @@ mod tests {
         assert_eq!(complete_rows("seq,t\n0,0\n1,1\n2,2"), 2);
         assert_eq!(complete_rows("seq,t\n0,0\n2,2\n"), 1);
         assert_eq!(complete_rows("seq,t\n"), 0);
+    }
+
+    #[test]
+    fn the_complete_part_of_a_topic_ends_at_its_first_gap() {
+        assert_eq!(leading_run(&mut [0, 1, 2].into_iter()), 3);
+        assert_eq!(leading_run(&mut [0, 1, 3, 4].into_iter()), 2);
+        assert_eq!(leading_run(&mut [1, 2].into_iter()), 0);
+        assert_eq!(leading_run(&mut std::iter::empty()), 0);
     }
 
     fn stats(complete_through: Option<u64>, logged: bool) -> PipelineStats {

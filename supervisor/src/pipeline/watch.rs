@@ -133,10 +133,11 @@ struct Pending {
     old_pid: u32,
 }
 
-/// Restarting failed processes: the rule per role and how to start one.
+/// Restarting failed processes: the rule per role and how to start one
+/// (`spawn(role, n)` starts it for the `n`-th time again).
 pub struct Restarter<'a> {
     pub rule: &'a dyn Fn(Role) -> Option<RestartRule>,
-    pub spawn: &'a mut dyn FnMut(Role) -> anyhow::Result<Process>,
+    pub spawn: &'a mut dyn FnMut(Role, u32) -> anyhow::Result<Process>,
 }
 
 /// What the watch has seen so far.
@@ -315,9 +316,10 @@ impl Watcher<'_, '_> {
             }
             // The dead instance's ports must go before the new one takes them.
             super::clean_dead_nodes();
-            match (self.restarter.spawn)(self.processes[i].role) {
+            let restarts = self.restart_count[i] + 1;
+            match (self.restarter.spawn)(self.processes[i].role, restarts) {
                 Ok(new) => {
-                    self.restart_count[i] += 1;
+                    self.restart_count[i] = restarts;
                     self.restarts.push(Restart {
                         role: new.role,
                         how: pending.how,

@@ -12,7 +12,10 @@ use std::time::{Duration, Instant};
 use iceoryx2::prelude::*;
 use serde_json::Value;
 
-use super::{alive, children_matching, cmdline, is_stopped, wait_for, Finished, Scratch};
+use super::{
+    alive, children_matching, cmdline, is_stopped, logged, logged_periods, wait_for, Finished,
+    Scratch,
+};
 
 pub const ROLES: [&str; 4] = ["plant", "estimator", "controller", "logger"];
 
@@ -251,24 +254,33 @@ pub fn seqs(path: &Path) -> Vec<u64> {
         .collect()
 }
 
-/// Wait until the logger has flushed at least `n` rows of `trajectory.csv`;
-/// returns how many there are.
+/// Wait until the logger has flushed at least `n` complete periods to
+/// `run.mcap`; returns how many there are.
 pub fn wait_for_rows(run_dir: &Path, n: u64, limit: Duration) -> u64 {
-    let path = run_dir.join("trajectory.csv");
-    wait_for(limit, Duration::from_millis(5), || {
-        let rows = seqs(&path).len() as u64;
+    let path = run_dir.join(nbeam_logger::mcap_log::FILE_NAME);
+    wait_for(limit, Duration::from_millis(20), || {
+        let rows = match path.exists() {
+            true => logged_periods(run_dir).len() as u64,
+            false => 0,
+        };
         if rows >= n {
             Ok(rows)
         } else {
-            Err(format!("trajectory.csv has {rows} rows, waited for {n}"))
+            Err(format!(
+                "run.mcap has {rows} complete periods, waited for {n}"
+            ))
         }
     })
 }
 
-/// The log holds periods 0..=through, in order, with no gap.
+/// The log holds periods 0..=through, in order, with no gap: joined into
+/// records, and as measurements.
 pub fn assert_log_complete_through(run_dir: &Path, through: u64, context: &str) {
-    for file in ["trajectory.csv", "measurement.csv"] {
-        let s = seqs(&run_dir.join(file));
+    let measurements: Vec<u64> = logged(run_dir).measurements.iter().map(|m| m.seq).collect();
+    for (file, s) in [
+        ("run.mcap's periods", logged_periods(run_dir)),
+        ("run.mcap's measurements", measurements),
+    ] {
         assert!(
             s.len() as u64 > through,
             "{context}: {file} has {} rows, the summary says complete through {through}",

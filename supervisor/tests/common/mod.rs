@@ -105,13 +105,30 @@ pub fn json_of(out: &Output) -> Value {
     })
 }
 
-/// The logger's file of each topic in a run directory.
+/// The CSV file of each topic, which the logger writes only where
+/// `pipeline.csv = true` (and `supervisor export --csv` always).
 pub const TOPIC_LOGS: [&str; 4] = [
     "measurement.csv",
     "truth.csv",
     "estimate.csv",
     "command.csv",
 ];
+
+/// What the run directory's `run.mcap` holds so far: every complete chunk,
+/// while the logger runs or after it was killed.
+pub fn logged(run_dir: &Path) -> nbeam_report::export::McapContents {
+    let path = run_dir.join(nbeam_logger::mcap_log::FILE_NAME);
+    nbeam_report::export::read_mcap(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The periods `run.mcap` joins into records (all four samples present),
+/// in order: what `trajectory.csv` would hold.
+pub fn logged_periods(run_dir: &Path) -> Vec<u64> {
+    nbeam_report::export::join(&logged(run_dir))
+        .iter()
+        .map(|r| r.seq)
+        .collect()
+}
 
 /// How a supervisor command ended: its exit status, its JSON summary and
 /// its stderr.
