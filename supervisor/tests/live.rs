@@ -76,10 +76,17 @@ fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop
     let scratch = Scratch::new("live");
     let addr = format!("127.0.0.1:{}", free_port());
     let url = format!("ws://{addr}/");
-    let config = "../configs/paper-7.3-adaptive.toml";
+    // A backlog shorter than the stall, so that the stalled client's queue
+    // overflows.
+    let config = common::config_with(
+        &scratch.0,
+        "live.toml",
+        "../configs/paper-7.3-adaptive.toml",
+        "[pipeline.live]\nbacklog = 256\n",
+    );
     let run = spawn_run(
         scratch.path(),
-        &[config, "--duration", "6", "--live", &addr, "--no-report"],
+        &[&config, "--duration", "6", "--live", &addr, "--no-report"],
     );
     let full = client(&python, &url, &["--seconds", "2"]);
     let tenth = client(&python, &format!("{url}?every=10"), &["--seconds", "2"]);
@@ -190,6 +197,19 @@ fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop
         stalled_seqs.windows(2).all(|w| w[1] > w[0]),
         "in order, whatever was dropped"
     );
+    // Its overflow was dropped and counted, and shows as a gap in what it
+    // got; the clients that kept reading lost nothing.
+    let by_dropped: Vec<u64> = clients
+        .iter()
+        .map(|c| c["dropped"].as_u64().expect("dropped"))
+        .collect();
+    assert_eq!(
+        by_dropped.iter().filter(|&&d| d > 0).count(),
+        1,
+        "only the stalled client drops: {by_dropped:?}"
+    );
+    let gaps: u64 = stalled_seqs.windows(2).map(|w| w[1] - w[0] - 1).sum();
+    assert!(gaps > 0, "the stalled client saw every sample");
     for c in clients {
         assert_eq!(c["rejected"], 0, "{c}");
     }

@@ -29,6 +29,11 @@ const POLL: Duration = Duration::from_millis(5);
 /// A client that accepts no bytes for this long is disconnected.
 const WRITE_TIMEOUT: Duration = Duration::from_secs(10);
 
+/// The kernel's send buffer for each client. Small, so that what a client
+/// has not read waits in its bounded queue, where it is dropped and
+/// counted, rather than in megabytes of socket buffer that hide a stall.
+const SEND_BUFFER: libc::c_int = 64 * 1024;
+
 /// No subscription on a channel.
 const NONE: u64 = u64::MAX;
 
@@ -298,6 +303,7 @@ fn answer(
 fn serve(stream: TcpStream, shared: &Arc<Shared>) {
     let Ok(addr) = stream.peer_addr() else { return };
     let _ = stream.set_nodelay(true);
+    limit_send_buffer(&stream);
     let mut asked = Asked::default();
     let ws = tungstenite::accept_hdr(stream, |req: &HttpRequest, resp| {
         answer(req, resp, &mut asked)
@@ -330,6 +336,22 @@ fn serve(stream: TcpStream, shared: &Arc<Shared>) {
     link.alive.store(false, Ordering::Relaxed);
     lock(&shared.links).retain(|l| !Arc::ptr_eq(l, &link));
     lock(&shared.ended).push(link.report(&ended));
+}
+
+fn limit_send_buffer(stream: &TcpStream) {
+    use std::os::fd::AsRawFd;
+    let size = SEND_BUFFER;
+    // SAFETY: setsockopt on a socket this thread owns, reading an int that
+    // lives for the call. A failure leaves the kernel's default in place.
+    unsafe {
+        libc::setsockopt(
+            stream.as_raw_fd(),
+            libc::SOL_SOCKET,
+            libc::SO_SNDBUF,
+            (&size as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        );
+    }
 }
 
 fn greet(ws: &mut WebSocket<TcpStream>, shared: &Shared) -> Result<(), String> {

@@ -15,9 +15,11 @@ Prints one JSON object: the advertised channels, every message received
 import argparse
 import asyncio
 import json
+import socket
 import struct
 import sys
 import time
+from urllib.parse import urlsplit
 
 import websockets
 from mcap.records import Schema
@@ -43,8 +45,17 @@ async def listen(args):
     advertised = {}
     received = []
     started = None
+    extra = {}
+    if args.stall_after is not None:
+        # A small receive buffer, so that a stall is felt by the server at
+        # once rather than after megabytes of kernel buffering.
+        host, port = urlsplit(args.url).hostname, urlsplit(args.url).port
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect((host, port))
+        extra["sock"] = sock
     async with websockets.connect(
-        args.url, subprotocols=["foxglove.websocket.v1"], max_size=None
+        args.url, subprotocols=["foxglove.websocket.v1"], max_size=None, **extra
     ) as ws:
         if ws.subprotocol != "foxglove.websocket.v1":
             raise SystemExit(f"server chose subprotocol {ws.subprotocol!r}")
