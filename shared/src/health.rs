@@ -463,13 +463,21 @@ mod tests {
     }
 
     #[test]
-    fn cpu_time_grows_with_work() {
+    fn cpu_time_counts_work_and_not_sleep() {
         let before = process_cpu_ns();
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        let slept = process_cpu_ns() - before;
+        // A fixed amount of work (about 0.1 s), whatever else runs.
         let mut x = 0u64;
-        while process_cpu_ns() < before + 2_000_000 {
-            x = x.wrapping_mul(31).wrapping_add(7);
+        for _ in 0..100_000_000u64 {
+            x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(7));
         }
-        assert!(process_cpu_ns() > before, "{x}");
+        let worked = process_cpu_ns() - before - slept;
+        assert!(slept < 20_000_000, "a 50 ms sleep took {slept} ns of CPU");
+        assert!(
+            worked > 20_000_000,
+            "1e8 steps took {worked} ns of CPU ({x})"
+        );
     }
 
     #[test]

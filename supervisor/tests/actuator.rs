@@ -175,7 +175,7 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
         true => common::logged_periods(dir).len(),
         false => 0,
     };
-    let run_dir = wait_for(Duration::from_secs(15), Duration::from_millis(10), || {
+    let run_dir = wait_for(Duration::from_secs(15), Duration::from_millis(100), || {
         let dirs = std::fs::read_dir(&scratch.0)
             .into_iter()
             .flatten()

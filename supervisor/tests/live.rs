@@ -3,7 +3,7 @@
 //! real-time run it receives the measurements, decodes them with the
 //! advertised schema, and finds them equal to those logged; a client that
 //! asks for every tenth gets every tenth; a client that stops reading for
-//! 3 s costs the loop no sample.
+//! 5 s has its overflow dropped and counted and costs the loop no sample.
 
 mod common;
 
@@ -76,17 +76,18 @@ fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop
     let scratch = Scratch::new("live");
     let addr = format!("127.0.0.1:{}", free_port());
     let url = format!("ws://{addr}/");
-    // A backlog shorter than the stall, so that the stalled client's queue
-    // overflows.
+    // A backlog shorter than the stall (1 s of measurements against 5 s),
+    // so that the stalled client's queue overflows, and long enough that
+    // the clients that read never fill theirs.
     let config = common::config_with(
         &scratch.0,
         "live.toml",
         "../configs/paper-7.3-adaptive.toml",
-        "[pipeline.live]\nbacklog = 256\n",
+        "[pipeline.live]\nbacklog = 1000\n",
     );
     let run = spawn_run(
         scratch.path(),
-        &[&config, "--duration", "6", "--live", &addr, "--no-report"],
+        &[&config, "--duration", "9", "--live", &addr, "--no-report"],
     );
     let full = client(&python, &url, &["--seconds", "2"]);
     let tenth = client(&python, &format!("{url}?every=10"), &["--seconds", "2"]);
@@ -95,11 +96,11 @@ fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop
         &url,
         &[
             "--seconds",
-            "4.5",
+            "6.5",
             "--stall-after",
             "0.5",
             "--stall-for",
-            "3",
+            "5",
         ],
     );
     let health = client(&python, &url, &["--topic", "health", "--seconds", "2.5"]);
@@ -254,6 +255,13 @@ async def main():
             m = await asyncio.wait_for(ws.recv(), 5)
             if isinstance(m, str) and json.loads(m)["op"] == "status":
                 levels.append(json.loads(m)["level"])
+        # A message beyond the server's limit ends the connection.
+        await ws.send("x" * 100_000)
+        try:
+            while True:
+                await asyncio.wait_for(ws.recv(), 5)
+        except websockets.exceptions.ConnectionClosed:
+            pass
         print(json.dumps(levels))
 asyncio.run(main())
 "#

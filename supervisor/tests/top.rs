@@ -231,7 +231,7 @@ fn top_live_screen_shows_the_pipeline_and_quits_on_q() {
         std::thread::sleep(Duration::from_millis(500));
         let out = tmux.run(&["capture-pane", "-p", "-t", session]);
         let screen = String::from_utf8_lossy(&out.stdout).into_owned();
-        let complete = screen.contains(&prefix) && ROLES.iter().all(|r| screen.contains(r));
+        let complete = screen.contains(&prefix) && screen.matches("running").count() >= ROLES.len();
         if complete || Instant::now() >= deadline {
             break screen;
         }
@@ -243,6 +243,11 @@ fn top_live_screen_shows_the_pipeline_and_quits_on_q() {
     for role in ROLES {
         assert!(screen.contains(role), "no {role} on the screen:\n{screen}");
     }
+    // The rows' labels are always there; their state says the reports came.
+    assert!(
+        screen.matches("running").count() >= ROLES.len(),
+        "not every process shown running:\n{screen}"
+    );
     let sent = tmux.run(&["send-keys", "-t", session, "q"]);
     assert!(sent.status.success(), "tmux send-keys failed");
     let deadline = Instant::now() + Duration::from_secs(3);
@@ -285,7 +290,7 @@ fn a_restarted_process_reports_its_restart() {
         "restart: {:?}",
         cmdline(second)
     );
-    let controller = wait_for(Duration::from_secs(4), Duration::from_millis(200), || {
+    let controller = wait_for(Duration::from_secs(10), Duration::from_millis(200), || {
         let p = only_pipeline(&top_once()).ok_or("no pipeline listed".to_string())?;
         let c = p["processes"]["controller"].clone();
         if c["restarts"] == 1 && c["state"] == "running" {

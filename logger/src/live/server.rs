@@ -7,7 +7,7 @@
 
 use std::io::ErrorKind;
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -15,12 +15,21 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use tungstenite::handshake::server::{ErrorResponse, Request as HttpRequest, Response};
 use tungstenite::http::{HeaderValue, StatusCode};
+use tungstenite::protocol::WebSocketConfig;
 use tungstenite::{Message, WebSocket};
 
 use super::protocol::{self, Advertised, Level, Request};
 
-/// Clients served at once; one more is refused with 503.
+/// Connections served at once (handshakes included); one more is closed
+/// at once and counted as refused.
 pub const MAX_CLIENTS: usize = 16;
+
+/// A connection must finish its WebSocket handshake within this.
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// The largest message or frame a client may send: a subscription to
+/// every channel is well under 1 KiB.
+const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
 
 /// How long a client's thread waits for a request before it writes out its
 /// queue: the most a message waits on a quiet connection.
@@ -116,6 +125,17 @@ struct Shared {
     links: Mutex<Vec<Arc<Link>>>,
     ended: Mutex<Vec<ClientReport>>,
     refused: AtomicU64,
+    /// Connections accepted and not yet ended, handshakes included.
+    connections: AtomicUsize,
+}
+
+/// One accepted connection, counted until it ends.
+struct Counted<'a>(&'a AtomicUsize);
+
+impl Drop for Counted<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -161,6 +181,7 @@ impl LiveServer {
             links: Mutex::new(Vec::new()),
             ended: Mutex::new(Vec::new()),
             refused: AtomicU64::new(0),
+            connections: AtomicUsize::new(0),
         });
         let accepting = Arc::clone(&shared);
         std::thread::Builder::new()
@@ -179,16 +200,6 @@ impl LiveServer {
     /// The address it listens on (the port chosen when `listen` gave 0).
     pub fn local_addr(&self) -> &str {
         &self.listen
-    }
-
-    /// Whether any client holds a subscription: when none does, the caller
-    /// need not publish.
-    pub fn has_subscribers(&self) -> bool {
-        lock(&self.shared.links).iter().any(|l| {
-            l.subscriptions
-                .iter()
-                .any(|s| s.load(Ordering::Relaxed) != NONE)
-        })
     }
 
     /// Offer `payload` on channel `index` (its position in the channels
@@ -241,8 +252,14 @@ impl LiveServer {
 
 fn accept(listener: &TcpListener, shared: &Arc<Shared>) {
     for stream in listener.incoming() {
-        let Ok(stream) = stream else { continue };
-        if lock(&shared.links).len() >= MAX_CLIENTS {
+        let Ok(stream) = stream else {
+            // Out of descriptors, say: wait rather than spin on a core the
+            // loop needs.
+            std::thread::sleep(Duration::from_millis(20));
+            continue;
+        };
+        if shared.connections.fetch_add(1, Ordering::Relaxed) >= MAX_CLIENTS {
+            shared.connections.fetch_sub(1, Ordering::Relaxed);
             shared.refused.fetch_add(1, Ordering::Relaxed);
             drop(stream);
             continue;
@@ -301,13 +318,21 @@ fn answer(
 }
 
 fn serve(stream: TcpStream, shared: &Arc<Shared>) {
+    let _counted = Counted(&shared.connections);
     let Ok(addr) = stream.peer_addr() else { return };
     let _ = stream.set_nodelay(true);
+    let _ = stream.set_read_timeout(Some(HANDSHAKE_TIMEOUT));
+    let _ = stream.set_write_timeout(Some(HANDSHAKE_TIMEOUT));
     limit_send_buffer(&stream);
     let mut asked = Asked::default();
-    let ws = tungstenite::accept_hdr(stream, |req: &HttpRequest, resp| {
-        answer(req, resp, &mut asked)
-    });
+    let config = WebSocketConfig::default()
+        .max_message_size(Some(MAX_CLIENT_MESSAGE))
+        .max_frame_size(Some(MAX_CLIENT_MESSAGE));
+    let ws = tungstenite::accept_hdr_with_config(
+        stream,
+        |req: &HttpRequest, resp| answer(req, resp, &mut asked),
+        Some(config),
+    );
     let Ok(mut ws) = ws else {
         shared.refused.fetch_add(1, Ordering::Relaxed);
         return;
@@ -381,7 +406,11 @@ fn converse(
                 link,
                 "this server accepts no client messages or publishing",
             ),
-            Ok(Message::Close(_)) => return "closed by the client".to_string(),
+            Ok(Message::Close(_)) => {
+                // Send the close reply tungstenite has queued.
+                let _ = ws.flush();
+                return "closed by the client".to_string();
+            }
             Ok(_) => {}
             Err(tungstenite::Error::Io(e))
                 if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {}

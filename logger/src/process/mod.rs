@@ -171,12 +171,19 @@ fn record(args: &NodeArgs, scenario: &Scenario) -> anyhow::Result<LoggerReport> 
 
     let run = run_info(args, scenario);
     let live = start_live(scenario, &run)?;
-    // Only a live stream forwards the health reports.
+    // Only a live stream forwards the health reports; one that cannot be
+    // read is left out, as health never fails a run.
     let health_inlets = match live {
         Some(_) => Role::ALL
             .iter()
-            .map(|&r| HealthInlet::open(&node, prefix, r))
-            .collect::<Result<Vec<_>, _>>()?,
+            .filter_map(|&r| match HealthInlet::open(&node, prefix, r) {
+                Ok(inlet) => Some(inlet),
+                Err(e) => {
+                    eprintln!("logger: live stream without {r}'s health: {e}");
+                    None
+                }
+            })
+            .collect(),
         None => Vec::new(),
     };
     let outputs = Outputs {

@@ -65,8 +65,9 @@ pub struct LiveConfig {
     /// lets whoever reaches it read every sample of the run.
     #[serde(default = "default_live_listen")]
     pub listen: String,
-    /// Messages queued per client before the oldest are dropped (and
-    /// counted): a client that stalls never holds the logger back.
+    /// Messages queued per client; when it is full, new messages are
+    /// dropped for that client and counted: a client that stalls never
+    /// holds the logger back.
     #[serde(default = "default_live_backlog")]
     pub backlog: usize,
 }

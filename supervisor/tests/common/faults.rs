@@ -258,7 +258,8 @@ pub fn seqs(path: &Path) -> Vec<u64> {
 /// `run.mcap`; returns how many there are.
 pub fn wait_for_rows(run_dir: &Path, n: u64, limit: Duration) -> u64 {
     let path = run_dir.join(nbeam_logger::mcap_log::FILE_NAME);
-    wait_for(limit, Duration::from_millis(20), || {
+    // Each look decodes the whole file: not too often beside a real-time run.
+    wait_for(limit, Duration::from_millis(100), || {
         let rows = match path.exists() {
             true => logged_periods(run_dir).len() as u64,
             false => 0,
