@@ -462,18 +462,17 @@ mod tests {
         assert_eq!(r.window_ns, S / 2);
     }
 
+    /// The clock counts the whole process (the test binary's other threads
+    /// too), so only a lower bound holds: this thread's fixed amount of work
+    /// (about 0.1 s, however busy the machine) is in it.
     #[test]
-    fn cpu_time_counts_work_and_not_sleep() {
+    fn cpu_time_counts_this_threads_work() {
         let before = process_cpu_ns();
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        let slept = process_cpu_ns() - before;
-        // A fixed amount of work (about 0.1 s), whatever else runs.
         let mut x = 0u64;
         for _ in 0..100_000_000u64 {
             x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(7));
         }
-        let worked = process_cpu_ns() - before - slept;
-        assert!(slept < 20_000_000, "a 50 ms sleep took {slept} ns of CPU");
+        let worked = process_cpu_ns() - before;
         assert!(
             worked > 20_000_000,
             "1e8 steps took {worked} ns of CPU ({x})"
