@@ -3,6 +3,7 @@
 //! scenarios, and the run summary.
 
 pub mod inproc;
+pub mod monte_carlo;
 pub mod node_dispatch;
 pub mod pipeline;
 pub mod scenarios;

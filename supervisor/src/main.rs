@@ -108,9 +108,11 @@ enum Command {
         /// Print `{"rows": [...]}` instead of text.
         #[arg(long)]
         json: bool,
-        /// Noise seeds over which the noisy scenario's norms are also averaged.
-        #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
-        seeds: u64,
+        /// Noise seeds of the noisy rows' Monte Carlo (mean, sd, 5 % and 95 %
+        /// quantiles of every metric); default the scenario's
+        /// `metrics.monte_carlo`, else 20.
+        #[arg(long = "mc", visible_alias = "seeds", value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000))]
+        mc: Option<u64>,
     },
 }
 
@@ -239,7 +241,7 @@ fn export(run_dir: &std::path::Path, out: Option<&std::path::Path>) -> anyhow::R
     Ok(())
 }
 
-fn table2(json_out: bool, seeds: u64) -> anyhow::Result<()> {
+fn table2(json_out: bool, seeds: Option<u64>) -> anyhow::Result<()> {
     let rows = table2::compute(seeds)?;
     if json_out {
         println!("{}", table2::json(&rows));
@@ -336,7 +338,7 @@ fn main() -> ExitCode {
         Command::Check { config, out } => check(config, out),
         Command::Report { run_dir } => report(&run_dir),
         Command::Export { run_dir, out, .. } => export(&run_dir, out.as_deref()),
-        Command::Table2 { json, seeds } => table2(json, seeds),
+        Command::Table2 { json, mc } => table2(json, mc),
         Command::Top(args) => top::run(&args),
         Command::Abi { what } => {
             abi(&what);

@@ -10,21 +10,12 @@ use serde_json::{json, Value};
 use nbeam_shared::Scenario;
 
 use crate::inproc::{self, RunOutcome};
+use crate::monte_carlo::{MonteCarlo, DEFAULT_SEEDS};
 use crate::scenarios::{PaperRow, PAPER, TABLE2};
 use crate::summary;
 
 /// Settling bands shown beside the configured one.
 pub const BANDS: [f64; 4] = [1e-2, 1e-3, 1e-4, 2e-5];
-
-/// `‖e_y‖∞` of a noisy scenario over many noise seeds: one seed is one draw
-/// of a random variable, so the paper's number is compared with the mean.
-pub struct Ensemble {
-    pub seeds: u64,
-    pub ey_inf_mean: f64,
-    pub ey_inf_std: f64,
-    pub ey_inf_min: f64,
-    pub ey_inf_max: f64,
-}
 
 /// One scenario of the table.
 pub struct Row {
@@ -33,7 +24,8 @@ pub struct Row {
     pub outcome: RunOutcome,
     /// `t_s` under each of [`BANDS`].
     pub by_band: Vec<(f64, Option<f64>)>,
-    pub ensemble: Option<Ensemble>,
+    /// A noisy scenario's metrics over noise seeds.
+    pub mc: Option<MonteCarlo>,
 }
 
 fn noisy(scenario: &Scenario) -> bool {
@@ -41,26 +33,12 @@ fn noisy(scenario: &Scenario) -> bool {
     !(noise.measurement_std == 0.0 && noise.process_std == [0.0; 2])
 }
 
-fn ensemble(scenario: &Scenario, seeds: u64) -> anyhow::Result<Option<Ensemble>> {
-    if !noisy(scenario) {
-        return Ok(None);
-    }
-    let mut values = Vec::with_capacity(seeds as usize);
-    for seed in 1..=seeds {
-        let mut s = scenario.clone();
-        s.plant.noise.seed = seed;
-        values.push(inproc::run(&s)?.metrics.ey_inf);
-    }
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
-    Ok(Some(Ensemble {
-        seeds,
-        ey_inf_mean: mean,
-        ey_inf_std: var.sqrt(),
-        ey_inf_min: values.iter().copied().fold(f64::INFINITY, f64::min),
-        ey_inf_max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-    }))
+/// The seeds of a scenario's Monte Carlo: the command line's, else the
+/// scenario's `metrics.monte_carlo`, else [`DEFAULT_SEEDS`].
+fn seeds_for(scenario: &Scenario, asked: Option<u64>) -> u64 {
+    asked
+        .or(scenario.metrics.monte_carlo)
+        .unwrap_or(DEFAULT_SEEDS)
 }
 
 fn settling_by_band(scenario: &Scenario) -> anyhow::Result<Vec<(f64, Option<f64>)>> {
@@ -74,8 +52,9 @@ fn settling_by_band(scenario: &Scenario) -> anyhow::Result<Vec<(f64, Option<f64>
         .collect()
 }
 
-/// Run every paper scenario, its bands and its ensemble.
-pub fn compute(seeds: u64) -> anyhow::Result<Vec<Row>> {
+/// Run every paper scenario, its bands and, for a noisy one, its Monte
+/// Carlo over `seeds` noise seeds (see [`seeds_for`]).
+pub fn compute(seeds: Option<u64>) -> anyhow::Result<Vec<Row>> {
     PAPER
         .iter()
         .zip(TABLE2)
@@ -86,7 +65,10 @@ pub fn compute(seeds: u64) -> anyhow::Result<Vec<Row>> {
             Ok(Row {
                 paper,
                 by_band: settling_by_band(&scenario)?,
-                ensemble: ensemble(&scenario, seeds)?,
+                mc: match noisy(&scenario) {
+                    true => Some(MonteCarlo::run(&scenario, seeds_for(&scenario, seeds))?),
+                    false => None,
+                },
                 scenario,
                 outcome,
             })
@@ -95,20 +77,16 @@ pub fn compute(seeds: u64) -> anyhow::Result<Vec<Row>> {
 }
 
 /// `{"rows": [...]}`: each row the run's summary with the paper's numbers,
-/// the bands and the ensemble.
+/// the bands and, for a noisy row, `mc` (`mc.<metric>.{mean, sd, p5, p95,
+/// n}`, with `mc_seeds`).
 pub fn json(rows: &[Row]) -> Value {
     let rows: Vec<Value> = rows
         .iter()
         .map(|r| {
             let mut row = summary::run_json(&r.scenario, "inproc", &r.outcome);
-            if let Some(e) = &r.ensemble {
-                row["ensemble"] = json!({
-                    "seeds": e.seeds,
-                    "ey_inf_mean": e.ey_inf_mean,
-                    "ey_inf_std": e.ey_inf_std,
-                    "ey_inf_min": e.ey_inf_min,
-                    "ey_inf_max": e.ey_inf_max,
-                });
+            if let Some(mc) = &r.mc {
+                row["mc"] = mc.json();
+                row["mc_seeds"] = json!(mc.seeds);
             }
             row["paper"] = summary::paper_comparison(&r.paper, &r.outcome);
             row["settling_time_by_band"] = r
@@ -120,6 +98,27 @@ pub fn json(rows: &[Row]) -> Value {
         })
         .collect();
     json!({ "rows": rows })
+}
+
+/// A noisy row's Monte Carlo: each metric's mean ± sd and [p5, p95].
+fn mc_text(out: &mut String, r: &Row, mc: &MonteCarlo) {
+    let _ = writeln!(
+        out,
+        "\n{}: noisy, so the row above is one draw (seed {}); over seeds 1..={} (paper ‖e_y‖∞ {}):",
+        r.scenario.name, r.scenario.plant.noise.seed, mc.seeds, r.paper.ey_inf
+    );
+    let _ = writeln!(
+        out,
+        "{:<16}{:>12}{:>12}{:>12}{:>12}{:>6}",
+        "metric", "mean", "sd", "p5", "p95", "n"
+    );
+    for (name, s) in &mc.metrics {
+        let _ = writeln!(
+            out,
+            "{name:<16}{:>12.4}{:>12.4}{:>12.4}{:>12.4}{:>6}",
+            s.mean, s.sd, s.p5, s.p95, s.n
+        );
+    }
 }
 
 fn fixed_or_dash(t: Option<f64>, f: impl Fn(f64) -> String) -> String {
@@ -152,20 +151,8 @@ pub fn text(rows: &[Row]) -> String {
         let _ = writeln!(out, "{paper:>10}");
     }
     for r in rows {
-        if let Some(e) = &r.ensemble {
-            let _ = writeln!(
-                out,
-                "\n{}: noisy, so ‖e_y‖∞ = {:.4} for seed {} is one draw; over seeds 1..={}: mean {:.4} ± {:.4} (min {:.4}, max {:.4}); paper {}",
-                r.scenario.name,
-                r.outcome.metrics.ey_inf,
-                r.scenario.plant.noise.seed,
-                e.seeds,
-                e.ey_inf_mean,
-                e.ey_inf_std,
-                e.ey_inf_min,
-                e.ey_inf_max,
-                r.paper.ey_inf
-            );
+        if let Some(mc) = &r.mc {
+            mc_text(&mut out, r, mc);
         }
     }
     out

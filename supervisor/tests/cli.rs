@@ -45,7 +45,7 @@ fn simulate_a_config_file_matches_the_embedded_copy() {
 
 #[test]
 fn table2_rows_are_the_four_scenarios() {
-    let v = json_of(&supervisor_ok(&["table2", "--json", "--seeds", "2"]));
+    let v = json_of(&supervisor_ok(&["table2", "--json", "--mc", "3"]));
     let names: Vec<&str> = v["rows"]
         .as_array()
         .expect("rows")
@@ -53,7 +53,42 @@ fn table2_rows_are_the_four_scenarios() {
         .map(|r| r["scenario"].as_str().expect("name"))
         .collect();
     assert_eq!(names, ["tsmc", "tsmc_saturated", "adaptive", "smc"]);
-    assert!(v["rows"][2]["ensemble"]["ey_inf_mean"].is_number());
+    // Only the noisy row has a Monte Carlo; the deterministic rows are as
+    // they were.
+    for (i, row) in v["rows"].as_array().expect("rows").iter().enumerate() {
+        assert_eq!(row["mc"].is_object(), i == 2, "row {i}: {:#}", row["mc"]);
+    }
+    let ey = &v["rows"][2]["mc"]["ey_inf"];
+    assert_eq!(
+        (&ey["n"], &v["rows"][2]["mc_seeds"]),
+        (&3.into(), &3.into())
+    );
+    let (p5, mean, p95) = (ey["p5"].as_f64(), ey["mean"].as_f64(), ey["p95"].as_f64());
+    assert!(p5 <= mean && mean <= p95, "{ey:#}");
+    assert!(ey["sd"].as_f64() > Some(0.0), "three seeds differ: {ey:#}");
+}
+
+/// The paper's noisy row reproduced as a Monte Carlo: the mean of ‖e_y‖∞
+/// over seeds 1..=20 within 1 % of the paper's 1.1837 (one seed alone is
+/// 6.8 % off), and the spread printed beside it.
+#[test]
+fn table2_mc_20_puts_the_adaptive_rows_mean_within_one_percent_of_the_paper() {
+    let v = json_of(&supervisor_ok(&["table2", "--json", "--mc", "20"]));
+    let row = &v["rows"][2];
+    let paper = row["paper"]["ey_inf"]["paper"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("paper ey_inf: {:#}", row["paper"]));
+    let mean = row["mc"]["ey_inf"]["mean"].as_f64().expect("mean");
+    assert!(
+        ((mean - paper) / paper).abs() < 0.01,
+        "mean {mean} against the paper's {paper}"
+    );
+    let text =
+        String::from_utf8_lossy(&supervisor_ok(&["table2", "--mc", "20"]).stdout).into_owned();
+    assert!(
+        text.contains("over seeds 1..=20") && text.contains("ey_inf"),
+        "{text}"
+    );
 }
 
 #[test]

@@ -259,6 +259,9 @@ pub struct MetricsConfig {
     /// Band within which a sliding variable (`s`, `s2`) counts as having reached zero.
     #[serde(default = "default_sliding_band")]
     pub sliding_band: f64,
+    /// Noise seeds of a noisy scenario's Monte Carlo in `supervisor table2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub monte_carlo: Option<u64>,
 }
 
 fn default_settling_band() -> f64 {
@@ -274,6 +277,7 @@ impl Default for MetricsConfig {
         MetricsConfig {
             settling_band: default_settling_band(),
             sliding_band: default_sliding_band(),
+            monte_carlo: None,
         }
     }
 }

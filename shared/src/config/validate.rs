@@ -28,6 +28,14 @@ impl Scenario {
         self.validate_controller(&mut v);
         v.positive("metrics.settling_band", self.metrics.settling_band);
         v.positive("metrics.sliding_band", self.metrics.sliding_band);
+        if let Some(n) = self.metrics.monte_carlo {
+            if !(1..=10_000).contains(&n) {
+                v.problem(
+                    "metrics.monte_carlo",
+                    "must be a number of seeds in 1..=10000",
+                );
+            }
+        }
         self.validate_pipeline(&mut v);
         v.problems
     }
