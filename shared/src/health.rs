@@ -93,16 +93,7 @@ pub fn role_of(index: u32) -> Option<Role> {
     Role::ALL.get(index as usize).copied()
 }
 
-/// This process's CPU time (user and system, all threads), nanoseconds.
-pub fn process_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+use crate::clock::process_cpu_ns;
 
 /// A histogram of one window: 1 ns to 10 s, 2 significant digits (about
 /// 30 KiB), enough for percentiles on a screen.

@@ -13,18 +13,11 @@ use common::{
     wait_for, Scratch,
 };
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
-
 /// What each test needs: the interpreter with the iceoryx2 package (the
 /// checkout's `.venv`, made on first use), the machine to itself, and a
 /// scratch directory; `None` only when the machine has no Python.
 fn setup(tag: &str) -> Option<(String, MutexGuard<'static, ()>, Scratch)> {
-    let Some(python) = nbeam_testkit::python::interpreter(&workspace()) else {
+    let Some(python) = nbeam_testkit::python::interpreter(&common::workspace()) else {
         eprintln!("skipped: no Python interpreter on this machine");
         return None;
     };
@@ -40,7 +33,7 @@ fn actuator_command(python: &str, sub: &str, config: &Path, out: &str) -> Comman
         .arg(config)
         .args(["--out", out])
         .env("NBEAM_PYTHON", python)
-        .current_dir(workspace());
+        .current_dir(common::workspace());
     cmd
 }
 
@@ -60,8 +53,8 @@ fn check(python: &str, config: &Path, out: &str) -> Output {
 }
 
 fn with_plant_args(extra: &str, dir: &Path) -> PathBuf {
-    let text =
-        std::fs::read_to_string(workspace().join("configs/python-actuator.toml")).expect("config");
+    let text = std::fs::read_to_string(common::workspace().join("configs/python-actuator.toml"))
+        .expect("config");
     let text = text.replace(
         "actuator.py \\\"$@\\\"",
         &format!("actuator.py {extra} \\\"$@\\\""),
@@ -76,7 +69,7 @@ fn the_python_actuator_closes_the_loop_in_lockstep_and_in_real_time() {
     let Some((py, _machine, scratch)) = setup("actuator") else {
         return;
     };
-    let config = workspace().join("configs/python-actuator.toml");
+    let config = common::workspace().join("configs/python-actuator.toml");
     for mode in ["lockstep", "realtime"] {
         let out = run(&py, &config, scratch.path(), &["--mode", mode, "--json"]);
         let s = json_of(&out);
@@ -140,7 +133,7 @@ fn a_mismatched_sample_type_is_named_before_the_loop_starts() {
         err.contains("/measurement") && err.contains("(8 bytes, alignment 4)"),
         "{err}"
     );
-    let good = workspace().join("configs/python-actuator.toml");
+    let good = common::workspace().join("configs/python-actuator.toml");
     let out = check(&py, &good, scratch.path());
     assert_eq!(
         out.status.code(),
@@ -156,7 +149,7 @@ fn when_commands_stop_the_actuator_applies_the_safe_command() {
     let Some((py, _machine, scratch)) = setup("actuator-stall") else {
         return;
     };
-    let config = workspace().join("configs/python-actuator.toml");
+    let config = common::workspace().join("configs/python-actuator.toml");
     let child = actuator_command(&py, "run", &config, scratch.path())
         .args(["--duration", "3", "--json", "--no-report"])
         .stdout(Stdio::piped())

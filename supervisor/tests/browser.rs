@@ -19,13 +19,6 @@ const SCENARIOS: [&str; 3] = ["paper-7.1-tsmc", "paper-7.4-smc", "paper-7.3-adap
 /// blank page of the same size compresses to a few kB.
 const MIN_SCREENSHOT_BYTES: usize = 20_000;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
-
 /// `chromium` on PATH; the test fails rather than skips without it, so a
 /// machine without a browser never reports the page as checked.
 fn chromium() -> PathBuf {
@@ -40,7 +33,7 @@ fn chromium() -> PathBuf {
 
 /// The tests' Python with `websockets` (the checkout's `.venv`).
 fn python() -> String {
-    nbeam_testkit::python::interpreter(&workspace()).unwrap_or_else(|| {
+    nbeam_testkit::python::interpreter(&common::workspace()).unwrap_or_else(|| {
         panic!("Python 3 is needed to drive Chromium: apt-get install python3-venv")
     })
 }
@@ -48,7 +41,7 @@ fn python() -> String {
 /// `supervisor simulate configs/<scenario>.toml --report <root>/<scenario>`.
 fn report(root: &Path, scenario: &str) -> PathBuf {
     let dir = root.join(scenario);
-    let config = workspace().join(format!("configs/{scenario}.toml"));
+    let config = common::workspace().join(format!("configs/{scenario}.toml"));
     supervisor_ok(&[
         "simulate",
         config.to_str().expect("utf-8 path"),

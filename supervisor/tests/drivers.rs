@@ -11,13 +11,6 @@ use std::process::{Command, Output};
 
 use common::{assert_no_process_left, exclusive, json_of, supervisor_command, Scratch};
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace root")
-        .to_path_buf()
-}
-
 /// Where cargo put the actuator library built for this test binary (its
 /// `cdylib` beside the test in `deps/`).
 fn library_dir() -> PathBuf {
@@ -39,9 +32,9 @@ fn build_c_example(out: &Path) -> PathBuf {
         .args(["-O2", "-std=c11", "-Wall", "-Wextra", "-Werror"])
         .arg(format!(
             "-I{}",
-            workspace().join("actuator/include").display()
+            common::workspace().join("actuator/include").display()
         ))
-        .arg(workspace().join("examples/c_actuator/beam.c"))
+        .arg(common::workspace().join("examples/c_actuator/beam.c"))
         .arg(format!("-L{}", lib.display()))
         .arg("-lnbeam_actuator")
         .arg(format!("-Wl,-rpath,{}", lib.display()))
@@ -56,7 +49,7 @@ fn build_c_example(out: &Path) -> PathBuf {
 
 /// `config` with its plant command replaced by `command`, in `dir`.
 fn with_command(config: &str, command: &[&str], dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(workspace().join(config)).expect("config");
+    let text = std::fs::read_to_string(common::workspace().join(config)).expect("config");
     let start = text.find("[processes.plant]").expect("a plant section");
     let quoted: Vec<String> = command.iter().map(|c| format!("{c:?}")).collect();
     let text = format!(
@@ -78,7 +71,7 @@ fn run(config: &Path, out: &str, mode: &str) -> Output {
             "NBEAM_ACTUATOR_LIB",
             library_dir().join("libnbeam_actuator.so"),
         )
-        .current_dir(workspace())
+        .current_dir(common::workspace())
         .output()
         .expect("supervisor runs")
 }
@@ -100,7 +93,7 @@ fn assert_closes_the_loop(config: &Path, scratch: &Scratch, hardware: &str) {
             x1.abs() <= band,
             "{mode}: |x1| = {x1} at the end, band {band}"
         );
-        let run_dir = workspace().join(s["run_dir"].as_str().expect("run dir"));
+        let run_dir = common::workspace().join(s["run_dir"].as_str().expect("run dir"));
         let report = std::fs::read_to_string(run_dir.join("plant.report.json")).expect("report");
         let report: serde_json::Value = serde_json::from_str(&report).expect("report parses");
         assert_eq!(report["hardware"], hardware, "{mode}");
@@ -122,7 +115,7 @@ fn the_c_example_closes_the_loop_in_lockstep_and_in_real_time() {
 fn the_python_driver_on_the_library_closes_the_loop_in_lockstep_and_in_real_time() {
     let _machine = exclusive();
     let scratch = Scratch::new("py-driver");
-    let config = workspace().join("configs/python-library-actuator.toml");
+    let config = common::workspace().join("configs/python-library-actuator.toml");
     let hardware = "Python beam (examples/python_actuator/library_actuator.py)";
     assert_closes_the_loop(&config, &scratch, hardware);
 }
@@ -145,8 +138,8 @@ fn the_c_example_is_only_hardware() {
     // The library owns deadlines, the watchdog and the safe command; a
     // driver that had to write them would be the thing this interface is
     // there to prevent.
-    let text =
-        std::fs::read_to_string(workspace().join("examples/c_actuator/beam.c")).expect("beam.c");
+    let text = std::fs::read_to_string(common::workspace().join("examples/c_actuator/beam.c"))
+        .expect("beam.c");
     let lines = text.lines().count();
     assert!(lines <= 150, "beam.c has {lines} lines");
     let code = c_code(&text).to_lowercase();

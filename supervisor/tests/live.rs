@@ -13,13 +13,6 @@ use std::process::{Command, Output};
 use common::{exclusive, spawn_run, wait_json, Scratch};
 use serde_json::Value;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace")
-        .to_path_buf()
-}
-
 /// A port on loopback that nothing listens on now.
 fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
@@ -69,7 +62,7 @@ fn same(got: &Value, want: f64) -> bool {
 
 #[test]
 fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop_nothing() {
-    let Some(python) = nbeam_testkit::python::interpreter(&workspace()) else {
+    let Some(python) = nbeam_testkit::python::interpreter(&common::workspace()) else {
         panic!("the live-stream test needs Python 3 (python3 -m venv)");
     };
     let _machine = exclusive();
@@ -218,7 +211,7 @@ fn foxglove_clients_get_the_logged_measurements_and_a_stalled_one_costs_the_loop
 
 #[test]
 fn a_client_that_offers_no_foxglove_subprotocol_or_a_bad_request_is_refused() {
-    let Some(python) = nbeam_testkit::python::interpreter(&workspace()) else {
+    let Some(python) = nbeam_testkit::python::interpreter(&common::workspace()) else {
         panic!("the live-stream test needs Python 3 (python3 -m venv)");
     };
     let _machine = exclusive();

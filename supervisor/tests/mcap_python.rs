@@ -13,13 +13,6 @@ use std::process::Command;
 use common::{config_with, exclusive, run_json, Scratch};
 use serde_json::Value;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("workspace")
-        .to_path_buf()
-}
-
 /// A CSV file's rows by `seq`, each by column.
 fn csv_rows(path: &Path) -> BTreeMap<u64, BTreeMap<String, String>> {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -82,7 +75,7 @@ fn equal(decoded: &Value, text: &str) -> bool {
 
 #[test]
 fn run_mcap_read_by_python() {
-    let Some(python) = nbeam_testkit::python::interpreter(&workspace()) else {
+    let Some(python) = nbeam_testkit::python::interpreter(&common::workspace()) else {
         panic!("this test needs Python 3 (python3 -m venv)");
     };
     let _machine = exclusive();

@@ -126,12 +126,7 @@ pub fn encode_bytes(desc: &SampleDesc, bytes: &[u8], out: &mut Vec<u8>) {
 /// message's position, for the error.
 pub fn decode<T: Described>(data: &[u8], index: u64) -> Result<T, DecodeError> {
     let desc = &T::DESC;
-    let fail = |field, problem| DecodeError {
-        channel: desc.topic,
-        index,
-        field,
-        problem,
-    };
+    let fail = |field, problem| DecodeError::of::<T>(index, field, problem);
     let expected = message_len(desc);
     if data.len() != expected {
         return Err(fail(

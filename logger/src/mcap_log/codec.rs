@@ -73,6 +73,22 @@ pub struct DecodeError {
     pub problem: Problem,
 }
 
+impl DecodeError {
+    /// The error of message `index` on `T`'s channel.
+    pub fn of<T: Described>(
+        index: u64,
+        field: Option<&'static str>,
+        problem: Problem,
+    ) -> DecodeError {
+        DecodeError {
+            channel: T::DESC.topic,
+            index,
+            field,
+            problem,
+        }
+    }
+}
+
 fn at_field(field: Option<&str>) -> String {
     field.map(|f| format!(", field `{f}`")).unwrap_or_default()
 }
@@ -101,12 +117,7 @@ pub enum Problem {
 /// are ignored.
 pub fn decode<T: Described>(data: &[u8], index: u64) -> Result<T, DecodeError> {
     let desc = &T::DESC;
-    let fail = |field, problem| DecodeError {
-        channel: desc.topic,
-        index,
-        field,
-        problem,
-    };
+    let fail = |field, problem| DecodeError::of::<T>(index, field, problem);
     let object: Map<String, Value> = match serde_json::from_slice(data) {
         Ok(Value::Object(o)) => o,
         Ok(_) => return Err(fail(None, Problem::NotAnObject)),

@@ -73,30 +73,44 @@ fn json<T: Described>(s: &T) -> String {
     String::from_utf8(out).expect("JSON is UTF-8")
 }
 
-/// Every value element survives the trip: finite floats and integers bit
-/// for bit, non-finite floats as NaN; padding comes back zero.
+/// Every value element of `sample` is in `back` (as `keeps` judges a
+/// float), integers exactly; padding comes back zero. `from` names the
+/// message in the failure.
+fn assert_same_values<T: Described>(
+    sample: &T,
+    back: &T,
+    keeps: impl Fn(f64, f64) -> bool,
+    from: &str,
+) {
+    let (a, b) = (sample.as_bytes(), back.as_bytes());
+    for f in T::DESC.fields {
+        for (x, y) in fields::elements(f, a).zip(fields::elements(f, b)) {
+            let ok = match (x, y) {
+                _ if f.is_padding() => y == Element::Integer(0),
+                (Element::Float(x), Element::Float(y)) => keeps(x, y),
+                (x, y) => x == y,
+            };
+            assert!(
+                ok,
+                "{}.{}: {x:?} came back as {y:?}{from}",
+                T::DESC.type_name,
+                f.name
+            );
+        }
+    }
+}
+
+/// JSON: finite floats bit for bit, non-finite ones as NaN (JSON has null).
 fn assert_round_trips<T: Described + std::fmt::Debug>(cases: &mut Cases, n: usize) {
     for k in 0..n {
         let s: T = cases.sample();
         let text = json(&s);
         let back: T = decode(text.as_bytes(), k as u64).expect("decodes");
-        let (a, b) = (s.as_bytes(), back.as_bytes());
-        for f in T::DESC.fields {
-            for (x, y) in fields::elements(f, a).zip(fields::elements(f, b)) {
-                let ok = match (x, y) {
-                    _ if f.is_padding() => y == Element::Integer(0),
-                    (Element::Float(x), Element::Float(y)) if !x.is_finite() => y.is_nan(),
-                    (Element::Float(x), Element::Float(y)) => x.to_bits() == y.to_bits(),
-                    (x, y) => x == y,
-                };
-                assert!(
-                    ok,
-                    "{}.{}: {x:?} came back as {y:?} from {text}",
-                    T::DESC.type_name,
-                    f.name
-                );
-            }
-        }
+        let keeps = |x: f64, y: f64| match x.is_finite() {
+            true => x.to_bits() == y.to_bits(),
+            false => y.is_nan(),
+        };
+        assert_same_values(&s, &back, keeps, &format!(" from {text}"));
     }
 }
 
@@ -109,8 +123,7 @@ fn decode_of_encode_keeps_every_value_bit_for_bit() {
     assert_round_trips::<Command>(&mut cases, 2000);
 }
 
-/// CDR keeps every value bit for bit, NaN payloads included; padding
-/// comes back zero.
+/// CDR keeps every float bit for bit, NaN payloads included.
 fn assert_cdr_round_trips<T: Described + std::fmt::Debug>(cases: &mut Cases, n: usize) {
     for k in 0..n {
         let s: T = cases.sample();
@@ -118,22 +131,7 @@ fn assert_cdr_round_trips<T: Described + std::fmt::Debug>(cases: &mut Cases, n: 
         super::cdr::encode(&s, &mut message);
         assert_eq!(message.len(), super::cdr::message_len(&T::DESC));
         let back: T = super::cdr::decode(&message, k as u64).expect("decodes");
-        let (a, b) = (s.as_bytes(), back.as_bytes());
-        for f in T::DESC.fields {
-            for (x, y) in fields::elements(f, a).zip(fields::elements(f, b)) {
-                let ok = match (x, y) {
-                    _ if f.is_padding() => y == Element::Integer(0),
-                    (Element::Float(x), Element::Float(y)) => x.to_bits() == y.to_bits(),
-                    (x, y) => x == y,
-                };
-                assert!(
-                    ok,
-                    "{}.{}: {x:?} came back as {y:?}",
-                    T::DESC.type_name,
-                    f.name
-                );
-            }
-        }
+        assert_same_values(&s, &back, |x, y| x.to_bits() == y.to_bits(), "");
     }
 }
 

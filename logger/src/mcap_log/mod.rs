@@ -47,12 +47,11 @@ pub fn decode_message<T: Channel>(
     match message_encoding {
         cdr::MESSAGE_ENCODING => cdr::decode(data, index),
         "json" => codec::decode(data, index),
-        other => Err(DecodeError {
-            channel: T::DESC.topic,
+        other => Err(DecodeError::of::<T>(
             index,
-            field: None,
-            problem: Problem::Encoding(other.to_string()),
-        }),
+            None,
+            Problem::Encoding(other.to_string()),
+        )),
     }
 }
 

@@ -105,6 +105,14 @@ pub fn json_of(out: &Output) -> Value {
     })
 }
 
+/// The checkout's root (where `.venv` is made).
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
+}
+
 /// The CSV file of each topic, which the logger writes only where
 /// `pipeline.csv = true` (and `supervisor export --csv` always).
 pub const TOPIC_LOGS: [&str; 4] = [
