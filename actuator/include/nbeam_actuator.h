@@ -18,7 +18,7 @@ extern "C" {
 #define NBEAM_ALIGNOF(type) _Alignof(type)
 #endif
 
-#define NBEAM_ABI_VERSION 2u          /* shared::abi::ABI_VERSION */
+#define NBEAM_ABI_VERSION 3u          /* shared::abi::ABI_VERSION */
 
 /* Flag bits that several topics share. */
 /*
@@ -90,7 +90,7 @@ NBEAM_STATIC_ASSERT(offsetof(struct nbeam_measurement, flags) == 56, "nbeam_meas
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_measurement, _pad) == 60, "nbeam_measurement._pad at offset 60");
 
 /*
- * nbeam::PlantTruth (64 bytes, alignment 8), topic "truth": Truth at tick `k` (simulation
+ * nbeam::PlantTruth (192 bytes, alignment 8), topic "truth": Truth at tick `k` (simulation
  * only), published once command `k` is applied. End-of-run sample: seq, t, x and d at the
  * tick after the last period; u_applied = NaN, since no period follows it.
  */
@@ -122,10 +122,20 @@ struct nbeam_plant_truth {
      * `FLAG_END` (bit 31). Unit: bits.
      */
     uint32_t flags;
-    /* Padding, 0. */
-    uint32_t _pad;
+    /*
+     * How many modes the plant simulates (1 for the paper's beam): the valid entries of `q`
+     * and `q_dot`. Unit: count.
+     */
+    uint32_t modes;
+    /*
+     * Modal amplitudes `Q_1..Q_8` of `w(x, t) = Σ Q_n sin(nπx)` (`q[0]` = `x[0]`; 0 beyond
+     * `modes`). Unit: nondim.
+     */
+    double q[8];
+    /* Modal rates `Q̇_1..Q̇_8` (`q_dot[0]` = `x[1]`). Unit: nondim. */
+    double q_dot[8];
 };
-NBEAM_STATIC_ASSERT(sizeof(struct nbeam_plant_truth) == 64, "nbeam_plant_truth is 64 bytes");
+NBEAM_STATIC_ASSERT(sizeof(struct nbeam_plant_truth) == 192, "nbeam_plant_truth is 192 bytes");
 NBEAM_STATIC_ASSERT(NBEAM_ALIGNOF(struct nbeam_plant_truth) == 8, "nbeam_plant_truth is aligned to 8");
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, seq) == 0, "nbeam_plant_truth.seq at offset 0");
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, t) == 8, "nbeam_plant_truth.t at offset 8");
@@ -134,7 +144,9 @@ NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, x) == 24, "nbeam_plant_tr
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, d) == 40, "nbeam_plant_truth.d at offset 40");
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, u_applied) == 48, "nbeam_plant_truth.u_applied at offset 48");
 NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, flags) == 56, "nbeam_plant_truth.flags at offset 56");
-NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, _pad) == 60, "nbeam_plant_truth._pad at offset 60");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, modes) == 60, "nbeam_plant_truth.modes at offset 60");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, q) == 64, "nbeam_plant_truth.q at offset 64");
+NBEAM_STATIC_ASSERT(offsetof(struct nbeam_plant_truth, q_dot) == 128, "nbeam_plant_truth.q_dot at offset 128");
 
 /*
  * nbeam::Estimate (72 bytes, alignment 8), topic "estimate": Estimate `k`, published by the

@@ -1,6 +1,7 @@
 //! What a piece of hardware supplies: a reading at each tick and a way to
 //! apply a command. Everything else about the loop is the library's.
 
+use nbeam_shared::config::MAX_MODES;
 use nbeam_shared::samples::RunInfo;
 
 /// What the hardware read at tick `k`.
@@ -24,8 +25,28 @@ impl Reading {
 /// disturbance. Real hardware has none.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Truth {
+    /// Mode 1's `[Q_1, Q̇_1]`, the paper's `[x1, x2]`.
     pub x: [f64; 2],
     pub d: f64,
+    /// Every simulated mode's amplitude and rate; `modes` 0 means the
+    /// paper's one mode, given by `x` alone.
+    pub q: [f64; MAX_MODES],
+    pub q_dot: [f64; MAX_MODES],
+    pub modes: u32,
+}
+
+impl Truth {
+    /// The modal block as published: `x` as mode 1 when no modes are given.
+    pub fn modal_block(&self) -> (u32, [f64; MAX_MODES], [f64; MAX_MODES]) {
+        if self.modes == 0 {
+            let (mut q, mut q_dot) = ([0.0; MAX_MODES], [0.0; MAX_MODES]);
+            q[0] = self.x[0];
+            q_dot[0] = self.x[1];
+            (1, q, q_dot)
+        } else {
+            (self.modes, self.q, self.q_dot)
+        }
+    }
 }
 
 /// A hardware call that failed: the driver's own words, or the status a C

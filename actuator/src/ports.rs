@@ -85,6 +85,7 @@ impl Ports {
         let (Some(out), Some(truth)) = (&self.truths, truth) else {
             return Ok(());
         };
+        let (modes, q, q_dot) = truth.modal_block();
         out.send(PlantTruth {
             seq,
             t,
@@ -93,7 +94,9 @@ impl Ports {
             d: truth.d,
             u_applied,
             flags,
-            _pad: 0,
+            modes,
+            q,
+            q_dot,
         })?;
         Ok(())
     }

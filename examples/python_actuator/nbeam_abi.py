@@ -7,7 +7,7 @@ Every size and offset is asserted at import.
 import ctypes
 import os
 
-ABI_VERSION = 2
+ABI_VERSION = 3
 
 # Flag bits that several topics share.
 # answers a rejected input (non-finite, or a stamp earlier than the previous one): not computed
@@ -86,7 +86,7 @@ assert ctypes.alignment(Measurement) == 8
 
 
 class PlantTruth(ctypes.Structure):
-    """nbeam::PlantTruth (64 bytes, alignment 8), topic "truth": Truth at tick `k` (simulation
+    """nbeam::PlantTruth (192 bytes, alignment 8), topic "truth": Truth at tick `k` (simulation
     only), published once command `k` is applied. End-of-run sample: seq, t, x and d at the
     tick after the last period; u_applied = NaN, since no period follows it.
     """
@@ -118,8 +118,14 @@ class PlantTruth(ctypes.Structure):
         # `DEADLINE_MISSED` (1), `SAFE_COMMAND` (2), `SATURATED` (4), `NON_FINITE_REPLACED` (8),
         # `FLAG_END` (bit 31). Unit: bits.
         ("flags", ctypes.c_uint32),
-        # Padding, 0.
-        ("_pad", ctypes.c_uint32),
+        # How many modes the plant simulates (1 for the paper's beam): the valid entries of `q`
+        # and `q_dot`. Unit: count.
+        ("modes", ctypes.c_uint32),
+        # Modal amplitudes `Q_1..Q_8` of `w(x, t) = Σ Q_n sin(nπx)` (`q[0]` = `x[0]`; 0 beyond
+        # `modes`). Unit: nondim.
+        ("q", ctypes.c_double * 8),
+        # Modal rates `Q̇_1..Q̇_8` (`q_dot[0]` = `x[1]`). Unit: nondim.
+        ("q_dot", ctypes.c_double * 8),
     ]
 
     @staticmethod
@@ -128,7 +134,7 @@ class PlantTruth(ctypes.Structure):
         return "nbeam::PlantTruth"
 
 
-assert ctypes.sizeof(PlantTruth) == 64
+assert ctypes.sizeof(PlantTruth) == 192
 assert PlantTruth.seq.offset == 0
 assert PlantTruth.t.offset == 8
 assert PlantTruth.stamp_ns.offset == 16
@@ -136,7 +142,9 @@ assert PlantTruth.x.offset == 24
 assert PlantTruth.d.offset == 40
 assert PlantTruth.u_applied.offset == 48
 assert PlantTruth.flags.offset == 56
-assert PlantTruth._pad.offset == 60
+assert PlantTruth.modes.offset == 60
+assert PlantTruth.q.offset == 64
+assert PlantTruth.q_dot.offset == 128
 assert ctypes.alignment(PlantTruth) == 8
 
 

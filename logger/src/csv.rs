@@ -164,7 +164,8 @@ mod tests {
             ),
             (
                 PlantTruth::header(),
-                "seq,t,stamp_ns,x1,x2,d,u_applied,flags",
+                "seq,t,stamp_ns,x1,x2,d,u_applied,flags,modes,q1,q2,q3,q4,q5,q6,q7,q8,\
+                 q1_dot,q2_dot,q3_dot,q4_dot,q5_dot,q6_dot,q7_dot,q8_dot",
             ),
             (
                 Estimate::header(),
@@ -205,7 +206,9 @@ mod tests {
             d: real(6),
             u_applied: real(7),
             flags: 8,
-            _pad: 99,
+            modes: 2,
+            q: [real(9), real(10), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            q_dot: [real(11), real(12), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         };
         let e = Estimate {
             seq: 1,
@@ -232,7 +235,11 @@ mod tests {
                 row(&m),
                 "1,2.5,3,4.5,5.5,6.5,7.5,8\n",
             ),
-            (PlantTruth::header(), row(&t), "1,2.5,3,4.5,5.5,6.5,7.5,8\n"),
+            (
+                PlantTruth::header(),
+                row(&t),
+                "1,2.5,3,4.5,5.5,6.5,7.5,8,2,9.5,10.5,0.0,0.0,0.0,0.0,0.0,0.0,11.5,12.5,0.0,0.0,0.0,0.0,0.0,0.0\n",
+            ),
             (
                 Estimate::header(),
                 row(&e),

@@ -5,6 +5,7 @@
 pub mod disturbance;
 pub mod dynamics;
 pub mod lanes;
+pub mod modal;
 pub mod noise;
 pub mod process;
 pub mod saturation;

@@ -38,6 +38,9 @@ impl Hardware for SimulatedBeam {
         self.truth = Truth {
             x: truth.x,
             d: truth.d,
+            q: truth.modal.q,
+            q_dot: truth.modal.v,
+            modes: truth.modes as u32,
         };
         Ok(Reading {
             y: m.y,

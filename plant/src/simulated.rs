@@ -5,8 +5,11 @@ use nbeam_shared::config::Scenario;
 use nbeam_shared::record::MeasurementIn;
 use nbeam_shared::Coefficients;
 
+use nbeam_shared::galerkin::ModalCoefficients;
+
 use crate::disturbance::Grid;
 use crate::dynamics::integrate_period;
+use crate::modal::{self, ModalState};
 use crate::noise::Noise;
 use crate::{Disturbance, Limits};
 
@@ -15,8 +18,12 @@ use crate::{Disturbance, Limits};
 pub struct Truth {
     pub seq: u64,
     pub t: f64,
+    /// Mode 1's `[Q_1, Q̇_1]`, the paper's `[x1, x2]`.
     pub x: [f64; 2],
     pub d: f64,
+    /// Every simulated mode (mode 1 repeated), `modes` of them.
+    pub modal: ModalState,
+    pub modes: usize,
 }
 
 /// The command the plant applied for one period, after its own limits.
@@ -39,6 +46,8 @@ pub struct PlantCounters {
 #[derive(Clone, Debug)]
 pub struct SimulatedPlant {
     coefficients: Coefficients,
+    /// `None` for the paper's beam, (47) itself.
+    modal: Option<ModalCoefficients>,
     disturbance: Disturbance,
     limits: Limits,
     noise: Noise,
@@ -46,7 +55,7 @@ pub struct SimulatedPlant {
     substeps: u32,
     safe_command: f64,
     k: u64,
-    x: [f64; 2],
+    x: ModalState,
     u_applied_prev: f64,
     counters: PlantCounters,
     /// `d` of the current period when it is not tabulated.
@@ -75,8 +84,16 @@ impl SimulatedPlant {
         let p = &scenario.plant;
         let mut scratch = vec![0.0; 1 + 2 * p.substeps as usize];
         disturbance.fill_period(0.0, scenario.timing.ts, p.substeps, &mut scratch);
+        let modal = (!p.beam.is_paper()).then(|| {
+            let mut modal = scenario.model.modal(&p.beam);
+            // Mode 1 is the plant's own coefficients, whatever the model says.
+            let reference = scenario.model.coefficients();
+            rescale_mode1(&mut modal, &reference, &coefficients);
+            modal
+        });
         SimulatedPlant {
             coefficients,
+            modal,
             disturbance,
             limits: Limits::new(p.saturation.as_ref()),
             noise: Noise::new(&p.noise),
@@ -84,7 +101,7 @@ impl SimulatedPlant {
             substeps: p.substeps,
             safe_command: scenario.pipeline.safe_command,
             k: 0,
-            x: p.x0,
+            x: ModalState::mode1(p.x0),
             u_applied_prev: 0.0,
             counters: PlantCounters::default(),
             scratch,
@@ -99,8 +116,24 @@ impl SimulatedPlant {
         self.k as f64 * self.ts
     }
 
+    /// Mode 1's `[x1, x2]`.
     pub fn state(&self) -> [f64; 2] {
+        self.x.x()
+    }
+
+    /// Every mode.
+    pub fn modal_state(&self) -> ModalState {
         self.x
+    }
+
+    /// The N-mode beam, `None` for the paper's (47).
+    pub fn modal(&self) -> Option<&ModalCoefficients> {
+        self.modal.as_ref()
+    }
+
+    /// How many modes are simulated.
+    pub fn modes(&self) -> usize {
+        self.modal.map_or(1, |m| m.modes)
     }
 
     pub fn counters(&self) -> PlantCounters {
@@ -146,19 +179,25 @@ impl SimulatedPlant {
     /// Measurement `k` (draws the measurement noise) and the truth beside it.
     pub fn measure(&mut self) -> (MeasurementIn, Truth) {
         let t = self.time();
-        let y = self.x[0] + self.noise.measurement();
+        let sensed = match &self.modal {
+            None => self.x.x(),
+            Some(c) => modal::sensed(c, &self.x),
+        };
+        let y = sensed[0] + self.noise.measurement();
         let m = MeasurementIn {
             seq: self.k,
             t,
             y,
-            x_measured: [y, self.x[1]],
+            x_measured: [y, sensed[1]],
             u_applied_prev: self.u_applied_prev,
         };
         let truth = Truth {
             seq: self.k,
             t,
-            x: self.x,
+            x: self.x.x(),
             d: self.d_now(),
+            modal: self.x,
+            modes: self.modes(),
         };
         (m, truth)
     }
@@ -167,10 +206,26 @@ impl SimulatedPlant {
     #[inline]
     pub fn advance(&mut self, u_c: f64) -> Applied {
         let applied = self.limit(u_c);
-        let (c, x, ts, n) = (self.coefficients, self.x, self.ts, self.substeps);
-        let x = integrate_period(&c, x, ts, n, applied.u, self.period_disturbance());
+        let x = self.integrate(applied.u);
         self.complete(x, applied);
         applied
+    }
+
+    /// The state one period on with `u` applied, the plant left where it is.
+    #[inline]
+    pub fn integrate(&mut self, u: f64) -> ModalState {
+        let (c, x, ts, n) = (self.coefficients, self.x, self.ts, self.substeps);
+        match self.modal {
+            None => ModalState::mode1(integrate_period(
+                &c,
+                x.x(),
+                ts,
+                n,
+                u,
+                self.period_disturbance(),
+            )),
+            Some(m) => modal::integrate_period(&m, x, ts, n, u, self.period_disturbance()),
+        }
     }
 
     /// The input the plant applies for a request `u_c`: saturated, or the
@@ -199,10 +254,30 @@ impl SimulatedPlant {
     /// End the period with the integrated state `x`: add the process noise
     /// and move to `k + 1`.
     #[inline]
-    pub fn complete(&mut self, x: [f64; 2], applied: Applied) {
+    pub fn complete(&mut self, mut x: ModalState, applied: Applied) {
         let w = self.noise.process();
-        self.x = [x[0] + w[0], x[1] + w[1]];
+        x.q[0] += w[0];
+        x.v[0] += w[1];
+        self.x = x;
         self.u_applied_prev = applied.u;
         self.k += 1;
+    }
+}
+
+/// Mode 1 of `modal` scaled from the model's coefficients to the plant's
+/// (they differ when a caller perturbs the plant, e.g. a robustness trial's
+/// `K1`); the other modes keep the model's scaling, since only mode 1 is
+/// what the paper's coefficients describe.
+fn rescale_mode1(modal: &mut ModalCoefficients, model: &Coefficients, plant: &Coefficients) {
+    if model == plant {
+        return;
+    }
+    modal.k1[0] = plant.k1;
+    modal.g[0] *= plant.g / model.g;
+    let ratio = plant.k2 / model.k2;
+    for n in 0..modal.modes {
+        for m in 0..modal.modes {
+            modal.cubic[m][n] *= ratio;
+        }
     }
 }

@@ -250,7 +250,9 @@ mod tests {
             d: 1e-300,
             u_applied: -0.0,
             flags: 4,
-            _pad: 0,
+            modes: 2,
+            q: [t, -t, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            q_dot: [1.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         };
         let e = Estimate {
             seq: k,

@@ -7,6 +7,7 @@ pub mod monte_carlo;
 pub mod node_dispatch;
 pub mod pipeline;
 pub mod scenarios;
+pub mod spillover;
 pub mod summary;
 pub mod table2;
 

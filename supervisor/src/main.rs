@@ -10,7 +10,7 @@ use nbeam_shared::config::{ClockMode, DEFAULT_LIVE_LISTEN};
 use nbeam_shared::{ConfigError, Scenario};
 use nbeam_supervisor::node_dispatch;
 use nbeam_supervisor::scenarios;
-use nbeam_supervisor::{inproc, pipeline, summary, table2};
+use nbeam_supervisor::{inproc, pipeline, spillover, summary, table2};
 
 mod top;
 
@@ -114,6 +114,36 @@ enum Command {
         #[arg(long = "mc", visible_alias = "seeds", value_name = "N", value_parser = clap::value_parser!(u64).range(1..=10_000))]
         mc: Option<u64>,
     },
+    /// The spillover study: the paper's one-mode designs of 7.1 and 7.2
+    /// (the paper's and the tuned gains) acting on beams of several modes.
+    Spillover {
+        /// Numbers of modes to simulate, comma-separated, each 1 to 8.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3,5")]
+        modes: Vec<usize>,
+        /// Where the force acts, a fraction of the span (default 0.5, the paper's).
+        #[arg(long, value_name = "X")]
+        actuator_at: Option<f64>,
+        /// Where the deflection is measured (default 0.5).
+        #[arg(long, value_name = "X")]
+        sensor_at: Option<f64>,
+        /// What the plant reports as y (default the deflection at the sensor).
+        #[arg(long, value_enum)]
+        output: Option<OutputArg>,
+        /// Print `{"rows": [...]}` instead of the markdown table.
+        #[arg(long)]
+        json: bool,
+        /// Write, per case, the deflection over x and t and the modal
+        /// energies of its run with the most modes into DIR.
+        #[arg(long, value_name = "DIR")]
+        figures: Option<PathBuf>,
+    },
+}
+
+/// `plant.beam.output` on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum OutputArg {
+    Deflection,
+    Mode1,
 }
 
 /// Exactly one of the generated texts.
@@ -251,6 +281,56 @@ fn table2(json_out: bool, seeds: Option<u64>) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn spillover_study(
+    modes: &[usize],
+    placement: spillover::Placement,
+    json_out: bool,
+    figures: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    let results = spillover::study(modes, placement, 10)?;
+    if let Some(dir) = &figures {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let most = modes.iter().copied().max().unwrap_or(1);
+        for (row, series) in results.iter().filter(|(r, _)| r.modes == most) {
+            let slug: String = row
+                .case
+                .chars()
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '.' {
+                        c
+                    } else {
+                        '-'
+                    }
+                })
+                .collect();
+            let deflection = dir.join(format!("{slug}-deflection-{most}-modes.png"));
+            let energy = dir.join(format!("{slug}-energy-{most}-modes.png"));
+            nbeam_report::figures::plot_modal_deflection(
+                &series.t,
+                &series.q,
+                most,
+                &row.case,
+                &deflection,
+            )?;
+            nbeam_report::figures::plot_modal_energy(
+                &series.t,
+                &series.energy,
+                most,
+                &row.case,
+                &energy,
+            )?;
+            eprintln!("wrote {} and {}", deflection.display(), energy.display());
+        }
+    }
+    let rows: Vec<spillover::Row> = results.into_iter().map(|(r, _)| r).collect();
+    if json_out {
+        println!("{}", serde_json::json!({ "rows": rows }));
+    } else {
+        print!("{}", spillover::markdown(&rows));
+    }
+    Ok(())
+}
+
 fn run(
     config: Option<PathBuf>,
     mode: Option<ClockMode>,
@@ -339,6 +419,25 @@ fn main() -> ExitCode {
         Command::Report { run_dir } => report(&run_dir),
         Command::Export { run_dir, out, .. } => export(&run_dir, out.as_deref()),
         Command::Table2 { json, mc } => table2(json, mc),
+        Command::Spillover {
+            modes,
+            actuator_at,
+            sensor_at,
+            output,
+            json,
+            figures,
+        } => {
+            let output = output.map(|o| match o {
+                OutputArg::Deflection => nbeam_shared::config::BeamOutput::Deflection,
+                OutputArg::Mode1 => nbeam_shared::config::BeamOutput::Mode1,
+            });
+            let placement = spillover::Placement {
+                actuator_at,
+                sensor_at,
+                output,
+            };
+            spillover_study(&modes, placement, json, figures)
+        }
         Command::Top(args) => top::run(&args),
         Command::Abi { what } => {
             abi(&what);

@@ -184,3 +184,44 @@ fn either_way_the_logger_waits_it_records_every_period() {
         }
     }
 }
+
+#[test]
+fn a_multi_mode_beam_runs_in_lockstep_as_in_process_and_logs_every_mode() {
+    let _machine = exclusive();
+    let scratch = Scratch::new("modes");
+    // Off mid-span so that mode 2 is driven too.
+    let config = config_with(
+        std::path::Path::new(scratch.path()),
+        "three-modes.toml",
+        "../configs/paper-7.1-tsmc.toml",
+        "[plant.beam]\nmodes = 3\nactuator_at = 0.4\n",
+    );
+    let inproc = simulated(&config);
+    let f = run_json(scratch.path(), &[&config, "--mode", "lockstep"]);
+    let piped = &f.summary;
+    assert_eq!(f.code, Some(0), "{piped:#}");
+    assert_eq!(piped["trajectory_digest"], inproc["trajectory_digest"]);
+    assert_eq!(piped["metrics"], inproc["metrics"]);
+    let one_mode = simulated("../configs/paper-7.1-tsmc.toml");
+    assert_ne!(
+        inproc["trajectory_digest"], one_mode["trajectory_digest"],
+        "three modes must change the loop"
+    );
+    let dir = std::path::PathBuf::from(piped["run_dir"].as_str().expect("run_dir"));
+    let truths = common::logged(&dir).truths;
+    assert!(!truths.is_empty());
+    for t in &truths {
+        assert_eq!(t.modes, 3, "truth {} names its modes", t.seq);
+        assert_eq!(
+            (t.q[0], t.q_dot[0]),
+            (t.x[0], t.x[1]),
+            "q[0] is x at {}",
+            t.seq
+        );
+        assert!(t.q[3..].iter().chain(&t.q_dot[3..]).all(|v| *v == 0.0));
+    }
+    for n in 1..3 {
+        let peak = truths.iter().fold(0.0f64, |m, t| m.max(t.q[n].abs()));
+        assert!(peak > 1e-4, "mode {} moved only {peak}", n + 1);
+    }
+}

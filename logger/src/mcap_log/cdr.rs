@@ -250,7 +250,9 @@ mod tests {
             d: 0.0,
             u_applied: 0.0,
             flags: 0,
-            _pad: 0,
+            modes: 1,
+            q: [0.0; 8],
+            q_dot: [0.0; 8],
         };
         let mut out = Vec::new();
         encode(&t, &mut out);
@@ -265,7 +267,7 @@ mod tests {
         assert_eq!(
             e.problem,
             Problem::Length {
-                found: 64,
+                found: 196,
                 expected: 72
             }
         );

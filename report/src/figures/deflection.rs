@@ -43,19 +43,83 @@ pub fn plot_deflection(tr: &Trajectory, info: &FigureInfo, path: &Path) -> Resul
             .filter(|v| v.is_finite())
             .fold(0.0f64, |m, v| m.max(v.abs()));
         let wmax = if wmax > 0.0 { wmax } else { 1.0 };
-        heat_map(&main, time_span(&tr.t), q, wmax, info.settling_time)?;
+        let w = |k: usize, x: f64| q[k] * (std::f64::consts::PI * x).sin();
+        let field = Field {
+            t: time_span(&tr.t),
+            samples: q.len(),
+            w: &w,
+        };
+        heat_map(&main, &field, wmax, info.settling_time)?;
         colour_bar(&bar, wmax)
     })
 }
 
-/// `w` over time and the beam, with `t_s` where the run settles.
-fn heat_map(
-    area: &Area,
+/// The deflection of an N-mode beam, `w(x, t) = Σ Q_n(t) sin(nπx)`, from
+/// samples `q[k][n] = Q_{n+1}(t[k])` of its first `modes` modes: the whole
+/// run above, and below, on a colour scale of its own, what remains after
+/// the first tenth (the residual vibration the higher modes leave).
+pub fn plot_modal_deflection(
+    t: &[f64],
+    q: &[[f64; 8]],
+    modes: usize,
+    label: &str,
+    path: &Path,
+) -> Result<(), ReportError> {
+    let w = |k: usize, x: f64| {
+        (0..modes.min(8))
+            .map(|n| q[k][n] * ((n + 1) as f64 * std::f64::consts::PI * x).sin())
+            .sum::<f64>()
+    };
+    let largest = |from: usize| {
+        let m = (from..q.len())
+            .flat_map(|k| (0..=40).map(move |i| (k, f64::from(i) / 40.0)))
+            .map(|(k, x)| w(k, x))
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        if m > 0.0 {
+            m
+        } else {
+            1.0
+        }
+    };
+    let split = q.len() / 10;
+    let whole = Field {
+        t: time_span(t),
+        samples: q.len(),
+        w: &w,
+    };
+    let shifted = |k: usize, x: f64| w(k + split, x);
+    let tail = Field {
+        t: time_span(&t[split.min(t.len())..]),
+        samples: q.len() - split,
+        w: &shifted,
+    };
+    render(path, |root| {
+        let area = titled(
+            root,
+            &format!("{label}: deflection w(x, t) = Σ Q_n(t) sin(nπx), {modes} modes"),
+        )?;
+        let (top, bottom) = area.split_vertically(area.dim_in_pixel().1 / 2);
+        for (part, field, from) in [(top, &whole, 0), (bottom, &tail, split)] {
+            let wmax = largest(from);
+            let (main, bar) = part.split_horizontally(part.dim_in_pixel().0 - 150);
+            heat_map(&main, field, wmax, None)?;
+            colour_bar(&bar, wmax)?;
+        }
+        Ok(())
+    })
+}
+
+/// `w` at sample `k` and position `x`, over a time span.
+struct Field<'a> {
     t: Range<f64>,
-    q: &[f64],
-    wmax: f64,
-    settling_time: Option<f64>,
-) -> DynResult {
+    samples: usize,
+    w: &'a dyn Fn(usize, f64) -> f64,
+}
+
+/// `w` over time and the beam, with `t_s` where the run settles.
+fn heat_map(area: &Area, field: &Field, wmax: f64, settling_time: Option<f64>) -> DynResult {
+    let t = field.t.clone();
     let mut chart = ChartBuilder::on(area)
         .margin(20)
         .x_label_area_size(50)
@@ -66,7 +130,7 @@ fn heat_map(
         (T_AXIS, Scale::Linear),
         ("position along the beam x (dimensionless)", Scale::Linear),
     )?;
-    chart.draw_series(cells(t, q, wmax))?;
+    chart.draw_series(cells(field, wmax))?;
     if let Some(ts) = settling_time {
         chart
             .draw_series(style::dashed((ts, 0.0), (ts, 1.0), DARK))?
@@ -79,21 +143,24 @@ fn heat_map(
 
 /// The heat map's cells: up to 600 columns in time, each from the sample
 /// nearest its middle, by 80 rows along the beam.
-fn cells(t: Range<f64>, q: &[f64], wmax: f64) -> Vec<Rectangle<(f64, f64)>> {
-    let (nt, nx) = (q.len().clamp(1, 600), 80usize);
+fn cells(field: &Field, wmax: f64) -> Vec<Rectangle<(f64, f64)>> {
+    let t = &field.t;
+    let samples = field.samples;
+    let (nt, nx) = (samples.clamp(1, 600), 80usize);
     let dt = (t.end - t.start) / nt as f64;
     let mut cells = Vec::with_capacity(nt * nx);
     for j in 0..nt {
         let ta = t.start + j as f64 * dt;
-        let k = ((j as f64 + 0.5) / nt as f64 * q.len() as f64) as usize;
-        let qj = q
-            .get(k.min(q.len().saturating_sub(1)))
-            .copied()
-            .unwrap_or(0.0);
+        let k = ((j as f64 + 0.5) / nt as f64 * samples as f64) as usize;
+        let k = k.min(samples.saturating_sub(1));
         for i in 0..nx {
             let xa = i as f64 / nx as f64;
             let xb = (i + 1) as f64 / nx as f64;
-            let w = qj * (std::f64::consts::PI * 0.5 * (xa + xb)).sin();
+            let w = if samples == 0 {
+                0.0
+            } else {
+                (field.w)(k, 0.5 * (xa + xb))
+            };
             let color = if w.is_finite() {
                 diverging(w / wmax)
             } else {

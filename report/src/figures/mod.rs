@@ -10,6 +10,7 @@ mod control;
 mod cost;
 mod deflection;
 mod estimates;
+mod modal;
 mod panel;
 mod phase;
 mod scales;
@@ -28,8 +29,9 @@ use crate::ReportError;
 
 pub use control::plot_control;
 pub use cost::plot_cost_history;
-pub use deflection::plot_deflection;
+pub use deflection::{plot_deflection, plot_modal_deflection};
 pub use estimates::plot_estimates;
+pub use modal::plot_modal_energy;
 pub use phase::plot_phase;
 pub use sliding::plot_sliding;
 pub use states::plot_states;

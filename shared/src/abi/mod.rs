@@ -14,7 +14,7 @@ pub mod python;
 
 /// The version of the sample layouts and of the actuator's C ABI; bumped on
 /// any change a foreign peer must be rebuilt for.
-pub const ABI_VERSION: u32 = 2;
+pub const ABI_VERSION: u32 = 3;
 
 /// A number every peer of a run must agree on beyond the sample layouts:
 /// the control event ids and the services' limits (`ipc::control`,

@@ -63,6 +63,21 @@ impl ModelConfig {
         })
     }
 
+    /// The beam's shape for scaling mode 1 to other modes: its parameters,
+    /// or the local beam (`α = β = 0`) when the coefficients are stated.
+    pub fn shape(&self) -> BeamParameters {
+        self.beam.unwrap_or(BeamParameters {
+            alpha: 0.0,
+            beta: 0.0,
+            lambda: 1.0,
+        })
+    }
+
+    /// The N-mode plant of `modes`, mode 1 being [`ModelConfig::coefficients`].
+    pub fn modal(&self, modes: &BeamModes) -> crate::galerkin::ModalCoefficients {
+        crate::galerkin::ModalCoefficients::new(&self.coefficients(), &self.shape(), modes)
+    }
+
     /// The coefficients the plant and the nominal model use: stated, or
     /// computed from beam parameters by (44)-(46).
     pub fn coefficients(&self) -> Coefficients {
@@ -89,10 +104,74 @@ pub struct PlantConfig {
     pub saturation: Option<Saturation>,
     #[serde(default)]
     pub noise: NoiseConfig,
+    /// How much of the beam the plant simulates: the paper's one mode, or
+    /// more (issue of spillover); absent means the paper's (47).
+    #[serde(default)]
+    pub beam: BeamModes,
 }
 
 fn default_substeps() -> u32 {
     10
+}
+
+/// The most modes the plant simulates (the truth sample's modal block).
+pub const MAX_MODES: usize = 8;
+
+/// The plant's Galerkin expansion `w(x, t) = Σ Q_n(t) sin(nπx)`, `n = 1..=modes`,
+/// with the force at `actuator_at` and the sensor at `sensor_at` (fractions
+/// of the span). Estimator and controller stay designed on mode 1.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BeamModes {
+    /// Number of modes, 1 to [`MAX_MODES`].
+    #[serde(default = "one_mode")]
+    pub modes: usize,
+    /// Where the force acts, in (0, 1); the paper's mid-span is 0.5.
+    #[serde(default = "mid_span")]
+    pub actuator_at: f64,
+    /// Where the deflection is measured, in (0, 1).
+    #[serde(default = "mid_span")]
+    pub sensor_at: f64,
+    /// What the plant reports as `y`.
+    #[serde(default)]
+    pub output: BeamOutput,
+}
+
+/// The measured output of a multi-mode beam.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeamOutput {
+    /// The deflection `w(sensor_at)` (and its rate as `x2`): what a sensor sees.
+    #[default]
+    Deflection,
+    /// Mode 1's amplitude `Q_1` (and `Q̇_1`): the paper's `y = x1` taken literally.
+    Mode1,
+}
+
+fn one_mode() -> usize {
+    1
+}
+
+fn mid_span() -> f64 {
+    0.5
+}
+
+impl Default for BeamModes {
+    fn default() -> Self {
+        BeamModes {
+            modes: one_mode(),
+            actuator_at: mid_span(),
+            sensor_at: mid_span(),
+            output: BeamOutput::default(),
+        }
+    }
+}
+
+impl BeamModes {
+    /// The paper's one mode with force and sensor at mid-span: today's (47).
+    pub fn is_paper(&self) -> bool {
+        *self == BeamModes::default()
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -209,6 +209,25 @@ impl Scenario {
         v.non_negative("plant.noise.measurement_std", p.noise.measurement_std);
         v.non_negative("plant.noise.process_std[0]", p.noise.process_std[0]);
         v.non_negative("plant.noise.process_std[1]", p.noise.process_std[1]);
+        self.validate_beam_modes(v);
+    }
+
+    fn validate_beam_modes(&self, v: &mut Validator) {
+        let b = &self.plant.beam;
+        if !(1..=MAX_MODES).contains(&b.modes) {
+            v.problem(
+                "plant.beam.modes",
+                &format!("must be between 1 and {MAX_MODES} (got {})", b.modes),
+            );
+        }
+        for (key, at) in [
+            ("plant.beam.actuator_at", b.actuator_at),
+            ("plant.beam.sensor_at", b.sensor_at),
+        ] {
+            v.finite_and(key, at, at > 0.0 && at < 1.0, || {
+                format!("must lie strictly between 0 and 1, a fraction of the span (got {at})")
+            });
+        }
     }
 
     fn validate_estimator(&self, v: &mut Validator) {
@@ -359,7 +378,7 @@ impl Validator {
 
     /// A finite `x` for which `holds`; otherwise one problem, the first rule
     /// it breaks.
-    fn finite_and(
+    pub fn finite_and(
         &mut self,
         key: &str,
         x: f64,

@@ -139,11 +139,22 @@ sample! {
         /// `DEADLINE_MISSED` (1), `SAFE_COMMAND` (2), `SATURATED` (4), `NON_FINITE_REPLACED` (8), `FLAG_END` (bit 31).
         #[unit("bits")]
         pub flags: u32,
-        /// Padding, 0.
-        #[unit("")]
-        pub _pad: u32,
+        /// How many modes the plant simulates (1 for the paper's beam): the valid entries of `q` and `q_dot`.
+        #[unit("count")]
+        pub modes: u32,
+        /// Modal amplitudes `Q_1..Q_8` of `w(x, t) = Σ Q_n sin(nπx)` (`q[0]` = `x[0]`; 0 beyond `modes`).
+        #[unit("nondim.")]
+        #[columns("q1", "q2", "q3", "q4", "q5", "q6", "q7", "q8")]
+        pub q: [f64; 8],
+        /// Modal rates `Q̇_1..Q̇_8` (`q_dot[0]` = `x[1]`).
+        #[unit("nondim.")]
+        #[columns("q1_dot", "q2_dot", "q3_dot", "q4_dot", "q5_dot", "q6_dot", "q7_dot", "q8_dot")]
+        pub q_dot: [f64; 8],
     }
 }
+
+// The truth's modal block holds every mode the plant can simulate.
+const _: () = assert!(crate::config::MAX_MODES == 8);
 
 const ESTIMATE_FLAGS: &[FlagDesc] = &[INPUT_REJECTED_FLAG, END_FLAG];
 

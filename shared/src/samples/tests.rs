@@ -25,7 +25,7 @@ const PINNED: [(&str, usize, &[PinnedField]); 7] = [
     ),
     (
         "nbeam::PlantTruth",
-        64,
+        192,
         &[
             ("seq", 0),
             ("t", 8),
@@ -34,7 +34,9 @@ const PINNED: [(&str, usize, &[PinnedField]); 7] = [
             ("d", 40),
             ("u_applied", 48),
             ("flags", 56),
-            ("_pad", 60),
+            ("modes", 60),
+            ("q", 64),
+            ("q_dot", 128),
         ],
     ),
     (

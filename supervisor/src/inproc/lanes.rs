@@ -13,6 +13,7 @@
 use nbeam_plant::disturbance::same_terms;
 use nbeam_plant::dynamics::{integrate_period_of, Beam};
 pub use nbeam_plant::lanes::LANES;
+use nbeam_plant::modal::ModalState;
 
 use nbeam_plant::lanes::Lanes;
 use nbeam_shared::record::StepRecord;
@@ -26,7 +27,7 @@ pub enum LanesError {
     #[error(transparent)]
     Build(#[from] BuildError),
     #[error(
-        "lane {lane}'s scenario differs from lane 0's in {what}; only trials with \
+        "lane {lane}'s scenario differs from lane 0's in {what}; only trials of the paper's one-mode beam with \
          the same timing and disturbance share lanes (run them one by one)"
     )]
     Mismatch { lane: usize, what: &'static str },
@@ -34,7 +35,10 @@ pub enum LanesError {
 
 /// What the lanes must share, or the first thing in which `b` differs from `a`.
 fn mismatch(a: &Scenario, b: &Scenario) -> Option<&'static str> {
-    if a.timing.ts.to_bits() != b.timing.ts.to_bits() {
+    if !a.plant.beam.is_paper() || !b.plant.beam.is_paper() {
+        // The lanes integrate (47); a multi-mode beam runs one by one.
+        Some("plant.beam")
+    } else if a.timing.ts.to_bits() != b.timing.ts.to_bits() {
         Some("timing.ts")
     } else if a.timing.steps() != b.timing.steps() {
         Some("timing.duration")
@@ -107,7 +111,7 @@ impl LaneLoops {
         let mut records = [StepRecord::default(); LANES];
         let next = next.map(Lanes::to_array);
         for (i, (l, p)) in self.loops.iter_mut().zip(periods).enumerate() {
-            records[i] = l.conclude_undigested(p, [next[0][i], next[1][i]]);
+            records[i] = l.conclude_undigested(p, ModalState::mode1([next[0][i], next[1][i]]));
         }
         let mut digests = self.loops.each_ref().map(|l| l.metrics.digest());
         TrajectoryDigest::push_side_by_side(&mut digests, &records);

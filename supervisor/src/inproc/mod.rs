@@ -8,7 +8,7 @@ pub mod lanes;
 use nbeam_controller::{Controller, ControllerCounters, MissingSection};
 use nbeam_estimator::{Estimator, MissingEkfSection};
 use nbeam_logger::{Metrics, MetricsAccumulator, MetricsSpec};
-use nbeam_plant::dynamics::integrate_period;
+use nbeam_plant::modal::ModalState;
 use nbeam_plant::simulated::{PlantCounters, Truth};
 use nbeam_plant::{Applied, SimulatedPlant};
 use nbeam_shared::record::{CommandOut, EstimateOut, MeasurementIn, StepRecord};
@@ -66,11 +66,13 @@ impl ClosedLoop {
     #[inline]
     pub fn step(&mut self) -> StepRecord {
         let period = self.decide();
-        let (c, x) = (*self.plant.coefficients(), self.plant.state());
-        let (ts, n) = (self.plant.ts(), self.plant.substeps());
-        let u = period.applied.u;
-        let x = integrate_period(&c, x, ts, n, u, self.plant.period_disturbance());
+        let x = self.plant.integrate(period.applied.u);
         self.conclude(period, x)
+    }
+
+    /// The plant, for what only it knows (every mode of a multi-mode beam).
+    pub fn plant(&self) -> &SimulatedPlant {
+        &self.plant
     }
 
     /// The period up to the integration: measurement, estimate, command and
@@ -93,7 +95,7 @@ impl ClosedLoop {
     /// The period after the integration to `x`: the plant moves on and the
     /// record is fed to the metrics and the digest.
     #[inline]
-    fn conclude(&mut self, p: Period, x: [f64; 2]) -> StepRecord {
+    fn conclude(&mut self, p: Period, x: ModalState) -> StepRecord {
         let record = self.conclude_undigested(p, x);
         self.metrics.digest_mut().push(&record);
         record
@@ -101,7 +103,7 @@ impl ClosedLoop {
 
     /// [`ClosedLoop::conclude`] but for the digest.
     #[inline]
-    fn conclude_undigested(&mut self, p: Period, x: [f64; 2]) -> StepRecord {
+    fn conclude_undigested(&mut self, p: Period, x: ModalState) -> StepRecord {
         self.plant.complete(x, p.applied);
         let record = StepRecord {
             seq: p.measurement.seq,
