@@ -240,10 +240,10 @@ mod tests {
     }
 
     #[test]
-    fn the_cubic_couplings_move_energy_between_modes() {
-        // Not a linear system in disguise: mode 3 alone at rest stays at
-        // rest (every coupling carries Q_3), but with mode 3 moving, mode 1's
-        // stiffness depends on it.
+    fn the_cubic_couplings_make_the_modes_interact() {
+        // Not a linear system in disguise: mode 3 at rest stays at rest
+        // (every term of its equation carries Q_3), but with mode 3
+        // displaced, mode 1's stiffness depends on it.
         let c = modes(3);
         let d = vec![0.0; 21];
         let mut alone = ModalState::mode1([0.5, 0.0]);

@@ -84,13 +84,10 @@ impl SimulatedPlant {
         let p = &scenario.plant;
         let mut scratch = vec![0.0; 1 + 2 * p.substeps as usize];
         disturbance.fill_period(0.0, scenario.timing.ts, p.substeps, &mut scratch);
-        let modal = (!p.beam.is_paper()).then(|| {
-            let mut modal = scenario.model.modal(&p.beam);
-            // Mode 1 is the plant's own coefficients, whatever the model says.
-            let reference = scenario.model.coefficients();
-            rescale_mode1(&mut modal, &reference, &coefficients);
-            modal
-        });
+        // Mode 1 is the plant's own coefficients (a robust trial's K1 among
+        // them); the higher modes scale from it with the beam's shape.
+        let modal = (!p.beam.is_paper())
+            .then(|| ModalCoefficients::new(&coefficients, &scenario.model.shape(), &p.beam));
         SimulatedPlant {
             coefficients,
             modal,
@@ -133,7 +130,7 @@ impl SimulatedPlant {
 
     /// How many modes are simulated.
     pub fn modes(&self) -> usize {
-        self.modal.map_or(1, |m| m.modes)
+        self.modal.as_ref().map_or(1, |m| m.modes)
     }
 
     pub fn counters(&self) -> PlantCounters {
@@ -164,16 +161,14 @@ impl SimulatedPlant {
     #[inline]
     pub fn period_disturbance(&mut self) -> &[f64] {
         let t = self.time();
-        match self.disturbance.table_period(self.k) {
-            Some(d) => d,
-            // Without terms the scratch was filled once, at construction.
-            None if self.disturbance.is_zero() => &self.scratch,
-            None => {
-                let (ts, n) = (self.ts, self.substeps);
-                self.disturbance.fill_period(t, ts, n, &mut self.scratch);
-                &self.scratch
-            }
-        }
+        disturbance_of(
+            &self.disturbance,
+            &mut self.scratch,
+            self.k,
+            t,
+            self.ts,
+            self.substeps,
+        )
     }
 
     /// Measurement `k` (draws the measurement noise) and the truth beside it.
@@ -214,17 +209,11 @@ impl SimulatedPlant {
     /// The state one period on with `u` applied, the plant left where it is.
     #[inline]
     pub fn integrate(&mut self, u: f64) -> ModalState {
-        let (c, x, ts, n) = (self.coefficients, self.x, self.ts, self.substeps);
-        match self.modal {
-            None => ModalState::mode1(integrate_period(
-                &c,
-                x.x(),
-                ts,
-                n,
-                u,
-                self.period_disturbance(),
-            )),
-            Some(m) => modal::integrate_period(&m, x, ts, n, u, self.period_disturbance()),
+        let (x, ts, n, t) = (self.x, self.ts, self.substeps, self.time());
+        let d = disturbance_of(&self.disturbance, &mut self.scratch, self.k, t, ts, n);
+        match &self.modal {
+            None => ModalState::mode1(integrate_period(&self.coefficients, x.x(), ts, n, u, d)),
+            Some(m) => modal::integrate_period(m, x, ts, n, u, d),
         }
     }
 
@@ -264,20 +253,24 @@ impl SimulatedPlant {
     }
 }
 
-/// Mode 1 of `modal` scaled from the model's coefficients to the plant's
-/// (they differ when a caller perturbs the plant, e.g. a robustness trial's
-/// `K1`); the other modes keep the model's scaling, since only mode 1 is
-/// what the paper's coefficients describe.
-fn rescale_mode1(modal: &mut ModalCoefficients, model: &Coefficients, plant: &Coefficients) {
-    if model == plant {
-        return;
-    }
-    modal.k1[0] = plant.k1;
-    modal.g[0] *= plant.g / model.g;
-    let ratio = plant.k2 / model.k2;
-    for n in 0..modal.modes {
-        for m in 0..modal.modes {
-            modal.cubic[m][n] *= ratio;
+/// `d` of period `k` (from `t`) where RK4 samples it: tabulated, or
+/// evaluated into `scratch`.
+#[inline]
+fn disturbance_of<'a>(
+    disturbance: &'a Disturbance,
+    scratch: &'a mut [f64],
+    k: u64,
+    t: f64,
+    ts: f64,
+    substeps: u32,
+) -> &'a [f64] {
+    match disturbance.table_period(k) {
+        Some(d) => d,
+        // Without terms the scratch was filled once, at construction.
+        None if disturbance.is_zero() => scratch,
+        None => {
+            disturbance.fill_period(t, ts, substeps, scratch);
+            scratch
         }
     }
 }

@@ -40,7 +40,8 @@ pub const MODES: [usize; 4] = [1, 2, 3, 5];
 pub struct Row {
     pub case: String,
     pub modes: usize,
-    /// `t_s` of `|Q_1|` for the scenario's settling band.
+    /// `t_s` of `|Q_1|` for the scenario's settling band, if it stayed in
+    /// the band for at least [`MIN_DWELL`] before the end.
     pub ts_mode1: Option<f64>,
     /// `t_s` of the mid-span deflection `|w(1/2, t)|`, same band.
     pub ts_midspan: Option<f64>,
@@ -72,6 +73,10 @@ pub struct Series {
     pub energy: Vec<[f64; MAX_MODES]>,
     pub modes: usize,
 }
+
+/// How long before the end a signal must have stayed in its band to count
+/// as settled: a last sample in the band is a zero crossing, not rest.
+pub const MIN_DWELL: f64 = 0.5;
 
 /// The first time after which `|v|` stays within `band`.
 #[derive(Clone, Copy, Debug)]
@@ -160,8 +165,9 @@ pub fn run(case: &str, scenario: &Scenario, every: usize) -> Result<(Row, Series
     let end = l.plant().modal_state();
     row.higher_energy_end = (1..n).fold(0.0, |e, m| e + c.mode_energy(m, end.q[m], end.v[m]));
     row.u_rms = (u_sq / steps.max(1) as f64).sqrt();
-    row.ts_mode1 = mode1.from.filter(|t| *t < steps as f64 * ts);
-    row.ts_midspan = mid.from.filter(|t| *t < steps as f64 * ts);
+    let settled = |from: Option<f64>| from.filter(|t| *t <= steps as f64 * ts - MIN_DWELL);
+    row.ts_mode1 = settled(mode1.from);
+    row.ts_midspan = settled(mid.from);
     Ok((row, series))
 }
 

@@ -61,6 +61,25 @@ fn stage_steps_and_the_closed_loop_do_not_allocate() {
 }
 
 #[test]
+fn a_multi_mode_beam_steps_without_allocating() {
+    let mut s = common::paper("tsmc");
+    s.plant.beam.modes = 8;
+    s.plant.beam.actuator_at = 0.4;
+    let mut lp = ClosedLoop::new(&s).expect("loop");
+    lp.step();
+    let n = allocations(|| {
+        for _ in 0..2000 {
+            black_box(lp.step());
+        }
+    });
+    assert_eq!(
+        n, 0,
+        "{n} allocations in 2000 closed-loop steps of eight modes"
+    );
+    assert_eq!(lp.plant().modes(), 8);
+}
+
+#[test]
 fn the_health_meter_records_and_reports_without_allocating() {
     for role in Role::ALL {
         let mut meter = HealthMeter::starting_at(role, 0, 0);

@@ -106,6 +106,10 @@ fn the_spillover_chapter_s_tables_are_the_study_as_it_runs() {
 #[test]
 fn a_multi_mode_beam_does_not_share_lanes() {
     let three = spillover::with_modes(&case(0), 3);
+    assert!(
+        !inproc::lanes::compatible(std::slice::from_ref(&three)),
+        "not even alone"
+    );
     assert!(!inproc::lanes::compatible(&[three.clone(), three]));
     assert!(
         inproc::lanes::compatible(&[case(0), case(0)]),

@@ -228,6 +228,37 @@ impl Scenario {
                 format!("must lie strictly between 0 and 1, a fraction of the span (got {at})")
             });
         }
+        self.validate_top_mode_step(v);
+    }
+
+    /// RK4 is stable for `ω h` up to 2.83 and accurate well below it; the
+    /// top mode's frequency grows like `n²` (like `n³` with strain gradient).
+    fn validate_top_mode_step(&self, v: &mut Validator) {
+        const MAX_OMEGA_H: f64 = 1.0;
+        let b = &self.plant.beam;
+        let (ts, substeps) = (self.timing.ts, self.plant.substeps);
+        if b.is_paper()
+            || !(1..=MAX_MODES).contains(&b.modes)
+            || substeps == 0
+            || !ts.is_finite()
+            || ts <= 0.0
+        {
+            return;
+        }
+        let omega = self.model.modal(b).k1[b.modes - 1].abs().sqrt();
+        let h = ts / f64::from(substeps);
+        if omega.is_finite() && omega * h > MAX_OMEGA_H {
+            let needed = (omega * ts / MAX_OMEGA_H).ceil();
+            v.problem(
+                "plant.beam.modes",
+                &format!(
+                    "mode {}'s frequency {omega:.1} needs RK4 steps of at most {MAX_OMEGA_H}/ω = {:.2e}; \
+                     raise plant.substeps to at least {needed} or simulate fewer modes",
+                    b.modes,
+                    MAX_OMEGA_H / omega
+                ),
+            );
+        }
     }
 
     fn validate_estimator(&self, v: &mut Validator) {

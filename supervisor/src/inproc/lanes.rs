@@ -53,9 +53,11 @@ fn mismatch(a: &Scenario, b: &Scenario) -> Option<&'static str> {
 
 /// Whether `scenarios` can share lanes (same timing and disturbance).
 pub fn compatible(scenarios: &[Scenario]) -> bool {
-    scenarios
-        .split_first()
-        .is_some_and(|(a, rest)| rest.iter().all(|b| mismatch(a, b).is_none()))
+    scenarios.split_first().is_some_and(|(a, rest)| {
+        std::iter::once(a)
+            .chain(rest)
+            .all(|b| mismatch(a, b).is_none())
+    })
 }
 
 /// [`LANES`] closed loops stepped together.
