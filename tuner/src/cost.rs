@@ -11,6 +11,13 @@
 //! | `‖u_c‖∞ > uc_inf_max` | the above `+ S · (1 + w / (1 + w))`, `w = ln(‖u_c‖∞ / uc_inf_max)` | `(S, 3S)` |
 //! | failed | `4 S` | |
 //!
+//! Real-time trials (`--clock realtime`) add their timing, set in
+//! `[tuning.constraints]`: `deadline_miss_penalty · misses` on any cost of a
+//! run, and, with more misses than `max_deadline_misses`, the constraint
+//! term `S · (1 + m / (1 + m))`, `m = ln((1 + misses) / (1 + max))`, as for
+//! `‖u_c‖∞` (both broken: both terms). A penalty large enough can reorder
+//! the classes above; it is the user's to weigh.
+//!
 //! A trial fails when it panics, when its stages cannot be built, when a
 //! pipeline process fails, or when its outputs are not finite: a NaN or
 //! infinite `‖u‖₂`, `‖u_c‖₂`, `‖u_c‖∞`, `‖e_y‖₂`, `‖e_y‖∞`, final `x1`,
@@ -42,6 +49,20 @@ pub struct RunRecord {
     pub non_finite_replaced: u64,
     /// The trajectory digest (FNV-1a of every logged value), hex.
     pub digest: String,
+    /// A real-time trial's timing; `None` in process and in lockstep.
+    pub timing: Option<TrialTiming>,
+}
+
+/// How a real-time trial kept time, from its summary.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct TrialTiming {
+    pub loop_latency_p50_us: f64,
+    pub loop_latency_p99_us: f64,
+    pub tick_lateness_p99_us: f64,
+    pub deadline_misses: u64,
+    pub safe_command_periods: u64,
+    /// CPU time of all of the trial's processes, seconds.
+    pub cpu_s: f64,
 }
 
 /// How a trial ended.
@@ -89,6 +110,8 @@ pub struct Evaluation {
     pub digest: Option<String>,
     /// Why a trial failed.
     pub detail: Option<String>,
+    /// A real-time trial's timing.
+    pub timing: Option<TrialTiming>,
 }
 
 /// The terms of the cost for one scenario.
@@ -97,6 +120,8 @@ pub struct CostModel {
     pub duration: f64,
     pub settling_band: f64,
     pub uc_inf_max: Option<f64>,
+    pub max_deadline_misses: Option<u64>,
+    pub deadline_miss_penalty: f64,
 }
 
 impl CostModel {
@@ -105,7 +130,27 @@ impl CostModel {
             duration: scenario.timing.duration,
             settling_band: scenario.metrics.settling_band,
             uc_inf_max: constraints.uc_inf_max,
+            max_deadline_misses: constraints.max_deadline_misses,
+            deadline_miss_penalty: constraints.deadline_miss_penalty,
         }
+    }
+
+    /// What a real-time trial's misses add to its cost, and whether they
+    /// broke `max_deadline_misses`.
+    fn timing_terms(&self, timing: Option<&TrialTiming>) -> (f64, bool) {
+        let Some(t) = timing else {
+            return (0.0, false);
+        };
+        let misses = t.deadline_misses as f64;
+        let mut extra = self.deadline_miss_penalty * misses;
+        let broken = self
+            .max_deadline_misses
+            .is_some_and(|max| t.deadline_misses > max);
+        if let (true, Some(max)) = (broken, self.max_deadline_misses) {
+            let m = ((1.0 + misses) / (1.0 + max as f64)).ln();
+            extra += self.scale() * (1.0 + m / (1.0 + m));
+        }
+        (extra, broken)
     }
 
     /// `S = T + 1`, an upper limit of the cost of any unconstrained run.
@@ -128,6 +173,7 @@ impl CostModel {
             uc_inf: r.map(|r| r.uc_inf),
             digest: r.map(|r| r.digest.clone()),
             detail,
+            timing: r.and_then(|r| r.timing),
         };
         let r = match trial {
             Trial::Interrupted => return None,
@@ -159,11 +205,14 @@ impl CostModel {
                 (self.duration + u / (1.0 + u), Status::Unsettled)
             }
         };
-        let constraint_broken = self.uc_inf_max.is_some_and(|limit| r.uc_inf > limit);
-        if let (true, Some(limit)) = (constraint_broken, self.uc_inf_max) {
+        let uc_broken = self.uc_inf_max.is_some_and(|limit| r.uc_inf > limit);
+        if let (true, Some(limit)) = (uc_broken, self.uc_inf_max) {
             let w = (r.uc_inf / limit).ln();
             cost += self.scale() * (1.0 + w / (1.0 + w));
         }
+        let (timing_cost, misses_broken) = self.timing_terms(r.timing.as_ref());
+        cost += timing_cost;
+        let constraint_broken = uc_broken || misses_broken;
         Some(Evaluation {
             cost,
             status,
@@ -172,6 +221,7 @@ impl CostModel {
             uc_inf: Some(r.uc_inf),
             digest: Some(r.digest.clone()),
             detail: None,
+            timing: r.timing,
         })
     }
 }
@@ -184,6 +234,8 @@ mod tests {
         duration: 10.0,
         settling_band: 2e-5,
         uc_inf_max: Some(100.0),
+        max_deadline_misses: None,
+        deadline_miss_penalty: 0.0,
     };
 
     fn record(settling_time: Option<f64>, x1_final: f64, uc_inf: f64) -> RunRecord {
@@ -198,6 +250,7 @@ mod tests {
             ey_inf: 1.0,
             non_finite_replaced: 0,
             digest: "0".into(),
+            timing: None,
         }
     }
 
@@ -258,5 +311,46 @@ mod tests {
         r.x2_final = 0.0;
         assert_eq!(cost(r).cost, 44.0);
         assert_eq!(MODEL.evaluate(&Trial::Interrupted), None);
+    }
+
+    fn timed(misses: u64) -> RunRecord {
+        let mut r = record(Some(1.5), 0.0, 50.0);
+        r.timing = Some(TrialTiming {
+            loop_latency_p50_us: 40.0,
+            loop_latency_p99_us: 300.0,
+            tick_lateness_p99_us: 20.0,
+            deadline_misses: misses,
+            safe_command_periods: 0,
+            cpu_s: 0.5,
+        });
+        r
+    }
+
+    #[test]
+    fn deadline_misses_cost_what_the_constraints_say() {
+        let model = CostModel {
+            deadline_miss_penalty: 0.01,
+            max_deadline_misses: Some(3),
+            ..MODEL
+        };
+        let e = model.evaluate(&Trial::Ran(timed(2))).expect("costed");
+        assert_eq!(e.cost, 1.5 + 0.01 * 2.0);
+        assert!(!e.constraint_broken);
+        let e = model.evaluate(&Trial::Ran(timed(7))).expect("costed");
+        let m = (8.0f64 / 4.0).ln();
+        assert_eq!(e.cost, 1.5 + 0.01 * 7.0 + 11.0 * (1.0 + m / (1.0 + m)));
+        assert!(e.constraint_broken);
+        assert_eq!(e.timing.map(|t| t.deadline_misses), Some(7));
+        // Without timing (in process, lockstep) the terms do nothing.
+        let e = model
+            .evaluate(&Trial::Ran(record(Some(1.5), 0.0, 50.0)))
+            .expect("costed");
+        assert_eq!((e.cost, e.constraint_broken), (1.5, false));
+        // More misses never cost less.
+        let costs: Vec<f64> = [0, 3, 4, 10, 1000]
+            .iter()
+            .map(|&n| model.evaluate(&Trial::Ran(timed(n))).expect("costed").cost)
+            .collect();
+        assert!(costs.windows(2).all(|w| w[0] < w[1]), "{costs:?}");
     }
 }

@@ -9,8 +9,9 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::exit::Exit;
 use nbeam_tuner::output::{self, HistoryWriter, OutputError, RunInfo};
 use nbeam_tuner::tune::{Event, Options, Report, TrialMode, TrialRow};
@@ -40,8 +41,14 @@ struct Cli {
     /// Where trials run: in this process, or each as a whole lockstep pipeline.
     #[arg(long, value_enum, default_value_t = Mode::Inproc)]
     mode: Mode,
+    /// The pipeline trials' clock: lockstep (bit-identical to in-process
+    /// trials) or real time (each trial its full duration, with its loop
+    /// latency, lateness and misses in history.csv).
+    #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
+    clock: Clock,
     /// Trials at once: threads for inproc (default: every core), pipelines
-    /// for pipeline (default: 1).
+    /// for pipeline (default: 1; real-time trials at once share the cores
+    /// and disturb each other's timing).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
     jobs: Option<u16>,
     /// Parent of the tuning directory.
@@ -66,6 +73,12 @@ enum Hidden {
 enum Mode {
     Inproc,
     Pipeline,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Clock {
+    Lockstep,
+    Realtime,
 }
 
 fn load(cli: &Cli) -> Result<TuningFile, LoadError> {
@@ -95,7 +108,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     prepare_trials(&cli)?;
     interrupt::install().context("installing the SIGINT/SIGTERM handler")?;
     let dir = tuning_dir(&cli, &file)?;
-    let mut written = Written::create(&dir, &plan)?;
+    let mut written = Written::create(&dir, &plan, mode.timed())?;
     let show = !cli.json && std::io::stderr().is_terminal();
     let mut progress = Progress::new(show, plan.settings.generations);
     progress.note(&format!("{}: {plan}", file.origin));
@@ -144,10 +157,15 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
 }
 
 fn trial_mode(cli: &Cli) -> TrialMode {
+    let clock = match cli.clock {
+        Clock::Lockstep => ClockMode::Lockstep,
+        Clock::Realtime => ClockMode::Realtime,
+    };
     match cli.mode {
         Mode::Inproc => TrialMode::Inproc,
         Mode::Pipeline => TrialMode::Pipeline {
             jobs: cli.jobs.map_or(1, usize::from),
+            clock,
         },
     }
 }
@@ -191,9 +209,9 @@ struct Written {
 }
 
 impl Written {
-    fn create(dir: &Path, plan: &Plan) -> Result<Written, OutputError> {
+    fn create(dir: &Path, plan: &Plan, timed: bool) -> Result<Written, OutputError> {
         Ok(Written {
-            history: HistoryWriter::create(&dir.join("history.csv"), plan)?,
+            history: HistoryWriter::create(&dir.join("history.csv"), plan, timed)?,
             best_path: dir.join("best.toml"),
             error: None,
         })
@@ -280,6 +298,14 @@ fn print_summary(cli: &Cli, summary: &serde_json::Value, report: &Report) {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if cli.clock == Clock::Realtime && cli.mode == Mode::Inproc {
+        Cli::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                "--clock realtime runs each trial as a real-time pipeline: add --mode pipeline",
+            )
+            .exit();
+    }
     if let Some(Hidden::Node(node)) = &cli.hidden {
         // Pipeline trials start the roles as `<this executable> node <role>`,
         // so the roles are the same code as the tuner's own trials.

@@ -55,6 +55,53 @@ pub const ROBUST_COLUMNS: [&str; 10] = [
     "worst_case",
 ];
 
+/// The columns `history.csv` adds for real-time trials: each trial's timing.
+pub const TIMING_COLUMNS: [&str; 6] = [
+    "loop_latency_p50_us",
+    "loop_latency_p99_us",
+    "tick_lateness_p99_us",
+    "deadline_misses",
+    "safe_command_periods",
+    "cpu_s",
+];
+
+/// The header of `history.csv`, with the timing columns of real-time trials
+/// when `timed`.
+pub fn history_header_of(plan: &Plan, timed: bool) -> String {
+    let mut header = history_header(plan);
+    if timed {
+        for c in TIMING_COLUMNS {
+            header.push(',');
+            header.push_str(c);
+        }
+    }
+    header
+}
+
+/// One row of `history.csv` under [`history_header_of`]: a trial without
+/// timing (one that failed) leaves its timing columns empty.
+pub fn history_line_of(row: &TrialRow, timed: bool) -> String {
+    let mut line = history_line(row);
+    if timed {
+        let cols = match &row.evaluation.timing {
+            Some(t) => [
+                format!("{:?}", t.loop_latency_p50_us),
+                format!("{:?}", t.loop_latency_p99_us),
+                format!("{:?}", t.tick_lateness_p99_us),
+                t.deadline_misses.to_string(),
+                t.safe_command_periods.to_string(),
+                format!("{:?}", t.cpu_s),
+            ],
+            None => Default::default(),
+        };
+        for c in cols {
+            line.push(',');
+            line.push_str(&c);
+        }
+    }
+    line
+}
+
 /// The header of `history.csv`.
 pub fn history_header(plan: &Plan) -> String {
     let mut cols = vec!["generation".to_string(), "particle".to_string()];
@@ -119,22 +166,26 @@ fn spread_columns(s: &Spread) -> [String; 10] {
 pub struct HistoryWriter {
     path: PathBuf,
     out: BufWriter<File>,
+    timed: bool,
 }
 
 impl HistoryWriter {
-    pub fn create(path: &Path, plan: &Plan) -> Result<HistoryWriter, OutputError> {
+    /// `timed`: the trials are real-time pipelines, whose timing gets
+    /// columns of its own.
+    pub fn create(path: &Path, plan: &Plan, timed: bool) -> Result<HistoryWriter, OutputError> {
         let file = File::create(path).map_err(io(path))?;
         let mut w = HistoryWriter {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
+            timed,
         };
-        writeln!(w.out, "{}", history_header(plan)).map_err(io(path))?;
+        writeln!(w.out, "{}", history_header_of(plan, timed)).map_err(io(path))?;
         Ok(w)
     }
 
     pub fn append(&mut self, rows: &[TrialRow]) -> Result<(), OutputError> {
         for r in rows {
-            writeln!(self.out, "{}", history_line(r)).map_err(io(&self.path))?;
+            writeln!(self.out, "{}", history_line_of(r, self.timed)).map_err(io(&self.path))?;
         }
         self.out.flush().map_err(io(&self.path))
     }
@@ -286,7 +337,8 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
         "config": file.origin,
         "scenario": file.scenario.name,
         "mode": info.mode.as_str(),
-        "jobs": match info.mode { TrialMode::Pipeline { jobs } => Some(*jobs), TrialMode::Inproc => None },
+        "clock": info.mode.clock(),
+        "jobs": match info.mode { TrialMode::Pipeline { jobs, .. } => Some(*jobs), TrialMode::Inproc => None },
         "threads": match info.mode { TrialMode::Inproc => Some(info.threads), TrialMode::Pipeline { .. } => None },
         "seed": s.seed,
         "particles": s.particles,
@@ -373,7 +425,7 @@ pub fn summary_text(summary: &Json) -> String {
         text(&summary["scenario"]),
         text(&summary["mode"]),
         match summary["mode"].as_str() {
-            Some("pipeline") => format!("jobs {}", summary["jobs"]),
+            Some("pipeline") => format!("{}, jobs {}", text(&summary["clock"]), summary["jobs"]),
             _ => format!("threads {}", summary["threads"]),
         },
         summary["generations"],

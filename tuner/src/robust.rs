@@ -272,6 +272,7 @@ pub fn aggregate(law: Aggregate, cases: &[CaseOutcome]) -> Option<(Evaluation, S
         uc_inf: spread.uc_inf_worst,
         digest: worst.digest.clone(),
         detail: worst.detail.clone(),
+        timing: worst.timing,
     };
     Some((evaluation, spread))
 }
@@ -333,6 +334,7 @@ mod tests {
                 uc_inf: Some(10.0 * cost),
                 digest: Some(format!("{cost}")),
                 detail: None,
+                timing: None,
             },
             ey_inf: Some(cost / 10.0),
         }

@@ -1,8 +1,10 @@
-//! Running one candidate: in-process, or as a whole lockstep pipeline.
+//! Running one candidate: in-process, or as a whole pipeline, in lockstep
+//! or in real time.
 //!
-//! Both give a [`RunRecord`] of the same numbers, so the cost of a candidate
+//! All give a [`RunRecord`] of the same numbers, so the cost of a candidate
 //! does not depend on the mode: a lockstep pipeline is bit-identical to the
 //! in-process loop, and its summary's floats parse back to the same bits.
+//! A real-time trial adds its timing, and its trajectory is its own.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
@@ -18,7 +20,7 @@ use nbeam_supervisor::inproc::{self, RunOutcome};
 use nbeam_supervisor::pipeline::handshake::HandshakeError;
 use nbeam_supervisor::pipeline::{self, PipelineOutcome, RunOptions};
 
-use crate::cost::{RunRecord, Trial};
+use crate::cost::{RunRecord, Trial, TrialTiming};
 
 fn panic_text(payload: Box<dyn std::any::Any + Send>) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
@@ -43,6 +45,7 @@ pub fn record_of(o: &RunOutcome) -> RunRecord {
         ey_inf: m.ey_inf,
         non_finite_replaced: o.plant.non_finite_replaced + o.controller.non_finite_replaced,
         digest: o.digest.hex(),
+        timing: None,
     }
 }
 
@@ -119,7 +122,43 @@ pub fn record_of_summary(s: &RunSummary) -> Result<RunRecord, String> {
         ey_inf: m.ey_inf,
         non_finite_replaced: plant_replaced(s)? + controller_replaced(s)?,
         digest,
+        timing: timing_of_summary(s)?,
     })
+}
+
+/// A real-time run's timing; `None` for lockstep, which keeps no time.
+fn timing_of_summary(s: &RunSummary) -> Result<Option<TrialTiming>, String> {
+    if s.mode != "realtime" {
+        return Ok(None);
+    }
+    let p = s
+        .pipeline
+        .as_ref()
+        .ok_or("summary.json of a real-time run has no pipeline section")?;
+    let latency = p
+        .loop_latency_us
+        .as_ref()
+        .ok_or_else(|| lacks_count("pipeline.loop_latency_us"))?;
+    let lateness = p
+        .tick_lateness_us
+        .as_ref()
+        .ok_or_else(|| lacks_count("pipeline.tick_lateness_us"))?;
+    Ok(Some(TrialTiming {
+        loop_latency_p50_us: latency.p50,
+        loop_latency_p99_us: latency.p99,
+        tick_lateness_p99_us: lateness.p99,
+        deadline_misses: p
+            .deadline_misses
+            .ok_or_else(|| lacks_count("pipeline.deadline_misses"))?,
+        safe_command_periods: p
+            .safe_command_periods
+            .ok_or_else(|| lacks_count("pipeline.safe_command_periods"))?,
+        cpu_s: s
+            .cpu
+            .as_ref()
+            .map(|c| c.total_s)
+            .ok_or_else(|| lacks_count("cpu.total_s"))?,
+    }))
 }
 
 fn plant_replaced(s: &RunSummary) -> Result<u64, String> {
@@ -141,14 +180,18 @@ fn lacks_count(path: &str) -> String {
     format!("summary.json lacks the count {path}")
 }
 
-/// One lockstep pipeline run under `dir`. The roles are started as
+/// One pipeline run under `dir` with the clock `clock`. The roles are started as
 /// `<this executable> node <role>` unless the scenario's `[processes]`
 /// says otherwise, so the executable must dispatch that subcommand (the
 /// `tuner` and `supervisor` binaries do). Returns the trial and the run
 /// directory, if one was made.
-pub fn pipeline_trial(scenario: &Scenario, dir: &Path) -> (Trial, Option<PathBuf>) {
+pub fn pipeline_trial(
+    scenario: &Scenario,
+    dir: &Path,
+    clock: ClockMode,
+) -> (Trial, Option<PathBuf>) {
     let options = RunOptions {
-        mode: Some(ClockMode::Lockstep),
+        mode: Some(clock),
         duration: None,
         out: dir.to_path_buf(),
         progress: false,

@@ -292,6 +292,76 @@ fn pipeline_trials_cost_exactly_what_inproc_trials_cost() {
     assert_eq!(e.digest.as_deref(), b["baseline"]["digest"].as_str());
 }
 
+/// Real-time trials: each a pipeline on the wall clock, its timing in
+/// `history.csv` and costed by `[tuning.constraints]`.
+#[test]
+fn realtime_trials_record_their_timing_and_pay_for_their_misses() {
+    let scratch = Scratch::new("realtime");
+    let short = SCENARIO_71.replace("duration = 10.0", "duration = 0.5");
+    let cfg = scratch.file(
+        "rt.toml",
+        &format!(
+            "{short}\n[tuning]\nparticles = 2\ngenerations = 1\nseed = 3\ninclude_scenario = false\n[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n[tuning.constraints]\ndeadline_miss_penalty = 0.001\n"
+        ),
+    );
+    let out = scratch.0.join("rt");
+    let o = tuner(&[
+        cfg.to_str().expect("utf-8"),
+        "--json",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--mode",
+        "pipeline",
+        "--clock",
+        "realtime",
+    ]);
+    assert_succeeded(&o);
+    let s = json_of(&o);
+    assert_eq!(s["clock"], "realtime");
+    assert_eq!(s["failed_trials"], 0, "{s:#}");
+    let lines = history(&out_dir(&s));
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("no {name} in {header:?}"))
+    };
+    let (p50, p99, misses, cpu, cost, ts) = (
+        col("loop_latency_p50_us"),
+        col("loop_latency_p99_us"),
+        col("deadline_misses"),
+        col("cpu_s"),
+        col("cost"),
+        col("settling_time"),
+    );
+    assert_eq!(lines.len(), 3, "the header and two trials: {lines:#?}");
+    for line in &lines[1..] {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), header.len(), "{line}");
+        let num = |i: usize| {
+            f[i].parse::<f64>()
+                .unwrap_or_else(|e| panic!("{}: {e} in {line}", header[i]))
+        };
+        assert!(num(p50) > 0.0 && num(p50) <= num(p99), "{line}");
+        assert!(num(cpu) > 0.0, "{line}");
+        // The paper's gains do not settle in 0.5 s: the cost is the
+        // unsettled branch plus the penalty of this trial's own misses.
+        assert!(f[ts].is_empty(), "{line}");
+        let base = num(cost) - 0.001 * num(misses);
+        assert!((0.5..1.5).contains(&base), "{line}");
+    }
+    // In process there is no clock to keep: refused, not ignored.
+    let o = tuner(&[cfg.to_str().expect("utf-8"), "--clock", "realtime"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--mode pipeline"));
+}
+
 /// The shipped robust example through the binary: every candidate costed
 /// on its 60 cases, the spread in the summary and in `history.csv`.
 #[test]

@@ -185,6 +185,7 @@ vmax_fraction = 1.5
 stall_generations = 0
 [tuning.constraints]
 uc_inf_max = -3.0
+deadline_miss_penalty = -1.0
 "#,
     ));
     for key in [
@@ -196,11 +197,12 @@ uc_inf_max = -3.0
         "tuning.vmax_fraction",
         "tuning.stall_generations",
         "tuning.constraints.uc_inf_max",
+        "tuning.constraints.deadline_miss_penalty",
         "tuning.parameters",
     ] {
         has(&p, key, &[]);
     }
-    assert_eq!(p.len(), 9, "{p:#?}");
+    assert_eq!(p.len(), 10, "{p:#?}");
     let err = TuningFile::from_toml_str(
         &with_tuning(SCENARIO_71, "[tuning]\nparticles = 0\n"),
         "bad.toml",

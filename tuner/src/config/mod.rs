@@ -127,6 +127,12 @@ pub struct Constraints {
     /// a larger command.
     #[serde(default)]
     pub uc_inf_max_from_scenario: bool,
+    /// Real-time trials: more deadline misses than this break a constraint.
+    #[serde(default)]
+    pub max_deadline_misses: Option<u64>,
+    /// Real-time trials: cost added per deadline miss.
+    #[serde(default)]
+    pub deadline_miss_penalty: f64,
 }
 
 /// `[tuning.robust]`: each candidate is costed on every case of

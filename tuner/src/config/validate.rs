@@ -164,6 +164,13 @@ impl Constraints {
                 "contradicts tuning.constraints.uc_inf_max: give a limit or take the scenario's, not both".to_string(),
             );
         }
+        let p = self.deadline_miss_penalty;
+        if !(p.is_finite() && p >= 0.0) {
+            v.push(
+                "tuning.constraints.deadline_miss_penalty",
+                format!("must be a finite number, 0 or more (got {p})"),
+            );
+        }
         v.0
     }
 }

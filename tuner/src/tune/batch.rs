@@ -5,6 +5,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::Scenario;
 
 use super::{Options, TrialMode};
@@ -19,8 +20,8 @@ pub(super) fn run_batch(
 ) -> Vec<Trial> {
     match options.mode {
         TrialMode::Inproc => trial::inproc_trials(scenarios),
-        TrialMode::Pipeline { jobs } => run_pipelines(
-            jobs,
+        TrialMode::Pipeline { jobs, clock } => run_pipelines(
+            (jobs, clock),
             &options.dir.join("trials"),
             options.keep_trials,
             labels,
@@ -31,7 +32,7 @@ pub(super) fn run_batch(
 
 /// `jobs` threads, each running the next pipeline trial not yet started.
 fn run_pipelines(
-    jobs: usize,
+    (jobs, clock): (usize, ClockMode),
     trials_dir: &Path,
     keep: bool,
     labels: &[String],
@@ -44,7 +45,8 @@ fn run_pipelines(
         for _ in 0..jobs.clamp(1, n.max(1)) {
             scope.spawn(|| {
                 while let Some(i) = claim(&next, n) {
-                    let trial = pipeline_trial(&scenarios[i], &trials_dir.join(&labels[i]), keep);
+                    let dir = trials_dir.join(&labels[i]);
+                    let trial = pipeline_trial(&scenarios[i], &dir, clock, keep);
                     *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(trial);
                 }
             });
@@ -66,8 +68,8 @@ fn claim(next: &AtomicUsize, n: usize) -> Option<usize> {
     (i < n).then_some(i)
 }
 
-fn pipeline_trial(scenario: &Scenario, dir: &Path, keep: bool) -> Trial {
-    let (trial, _) = trial::pipeline_trial(scenario, dir);
+fn pipeline_trial(scenario: &Scenario, dir: &Path, clock: ClockMode, keep: bool) -> Trial {
+    let (trial, _) = trial::pipeline_trial(scenario, dir, clock);
     if matches!(trial, Trial::Ran(_) | Trial::Interrupted) && !keep {
         // A trial's logs are megabytes and its numbers are in the history;
         // only a failure's are evidence.

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::Scenario;
 
 use crate::config::TuningFile;
@@ -24,8 +25,8 @@ use batch::run_batch;
 pub enum TrialMode {
     /// `inproc::run` on the current rayon pool, one trial per task.
     Inproc,
-    /// Whole lockstep pipelines, `jobs` at a time.
-    Pipeline { jobs: usize },
+    /// Whole pipelines with the clock `clock`, `jobs` at a time.
+    Pipeline { jobs: usize, clock: ClockMode },
 }
 
 impl TrialMode {
@@ -34,6 +35,25 @@ impl TrialMode {
             TrialMode::Inproc => "inproc",
             TrialMode::Pipeline { .. } => "pipeline",
         }
+    }
+
+    /// The clock of the trials: in process and lockstep keep no time.
+    pub fn clock(&self) -> &'static str {
+        match self {
+            TrialMode::Inproc => "inproc",
+            TrialMode::Pipeline { clock, .. } => clock.as_str(),
+        }
+    }
+
+    /// Whether the trials report timing (real-time pipelines).
+    pub fn timed(&self) -> bool {
+        matches!(
+            self,
+            TrialMode::Pipeline {
+                clock: ClockMode::Realtime,
+                ..
+            }
+        )
     }
 }
 
