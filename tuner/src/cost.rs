@@ -29,12 +29,13 @@
 //! tell the swarm which of two bad candidates is less bad. Every cost is
 //! finite, so a failed trial never stops the tuning.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::Constraints;
 
-/// What a trial's run reports, in the same form for both trial modes.
-#[derive(Clone, Debug, PartialEq)]
+/// What a trial's run reports, in the same form for both trial modes (and
+/// as a Slurm step's `result.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
     pub settling_time: Option<f64>,
     pub x1_final: f64,
@@ -54,7 +55,7 @@ pub struct RunRecord {
 }
 
 /// How a real-time trial kept time, from its summary.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrialTiming {
     pub loop_latency_p50_us: f64,
     pub loop_latency_p99_us: f64,
@@ -66,7 +67,7 @@ pub struct TrialTiming {
 }
 
 /// How a trial ended.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Trial {
     Ran(RunRecord),
     /// The run could not be made or did not complete; the text says why.

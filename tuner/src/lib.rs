@@ -17,6 +17,7 @@ pub mod output;
 pub mod plan;
 pub mod pso;
 pub mod robust;
+pub mod slurm;
 pub mod space;
 pub mod trial;
 pub mod tune;

@@ -14,7 +14,7 @@ use clap::{CommandFactory, Parser, Subcommand};
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::exit::Exit;
 use nbeam_tuner::output::{self, HistoryWriter, OutputError, RunInfo};
-use nbeam_tuner::tune::{Event, Options, Report, TrialMode, TrialRow};
+use nbeam_tuner::tune::{Event, Launcher, Options, Report, TrialMode, TrialRow};
 use nbeam_tuner::{LoadError, Plan, TuningFile};
 
 use progress::Progress;
@@ -46,6 +46,14 @@ struct Cli {
     /// latency, lateness and misses in history.csv).
     #[arg(long, value_enum, default_value_t = Clock::Lockstep)]
     clock: Clock,
+    /// Who starts pipeline trials: this process, or Slurm, each trial a job
+    /// step (`srun --exclusive -N1 -n1`) of the allocation the tuner runs in.
+    #[arg(long, value_enum, default_value_t = LauncherArg::Local)]
+    launcher: LauncherArg,
+    /// Slurm: how many times a failed step is run again before its trial is
+    /// costed as failed.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(0..=100))]
+    retries: u32,
     /// Trials at once: threads for inproc (default: every core), pipelines
     /// for pipeline (default: 1; real-time trials at once share the cores
     /// and disturb each other's timing).
@@ -67,12 +75,25 @@ enum Hidden {
     /// Run one pipeline process (pipeline trials start these).
     #[command(hide = true)]
     Node(nbeam_supervisor::node_dispatch::NodeCommand),
+    /// Run one trial of DIR/scenario.toml (a Slurm step of `--launcher slurm`).
+    #[command(hide = true)]
+    Trial {
+        dir: PathBuf,
+        #[arg(long, value_enum)]
+        clock: Clock,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Mode {
     Inproc,
     Pipeline,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum LauncherArg {
+    Local,
+    Slurm,
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -108,7 +129,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     prepare_trials(&cli)?;
     interrupt::install().context("installing the SIGINT/SIGTERM handler")?;
     let dir = tuning_dir(&cli, &file)?;
-    let mut written = Written::create(&dir, &plan, mode.timed())?;
+    let mut written = Written::create(&dir, &plan, output::Extra::of(&mode))?;
     let show = !cli.json && std::io::stderr().is_terminal();
     let mut progress = Progress::new(show, plan.settings.generations);
     progress.note(&format!("{}: {plan}", file.origin));
@@ -166,6 +187,13 @@ fn trial_mode(cli: &Cli) -> TrialMode {
         Mode::Pipeline => TrialMode::Pipeline {
             jobs: cli.jobs.map_or(1, usize::from),
             clock,
+            launcher: match cli.launcher {
+                LauncherArg::Local => Launcher::Local,
+                LauncherArg::Slurm => Launcher::Slurm {
+                    exe: std::env::current_exe().unwrap_or_else(|_| PathBuf::from("tuner")),
+                    retries: cli.retries,
+                },
+            },
         },
     }
 }
@@ -209,9 +237,9 @@ struct Written {
 }
 
 impl Written {
-    fn create(dir: &Path, plan: &Plan, timed: bool) -> Result<Written, OutputError> {
+    fn create(dir: &Path, plan: &Plan, extra: output::Extra) -> Result<Written, OutputError> {
         Ok(Written {
-            history: HistoryWriter::create(&dir.join("history.csv"), plan, timed)?,
+            history: HistoryWriter::create(&dir.join("history.csv"), plan, extra)?,
             best_path: dir.join("best.toml"),
             error: None,
         })
@@ -306,10 +334,32 @@ fn main() -> ExitCode {
             )
             .exit();
     }
-    if let Some(Hidden::Node(node)) = &cli.hidden {
+    match &cli.hidden {
         // Pipeline trials start the roles as `<this executable> node <role>`,
         // so the roles are the same code as the tuner's own trials.
-        return node.run();
+        Some(Hidden::Node(node)) => return node.run(),
+        Some(Hidden::Trial { dir, clock }) => {
+            let clock = match clock {
+                Clock::Lockstep => ClockMode::Lockstep,
+                Clock::Realtime => ClockMode::Realtime,
+            };
+            return match nbeam_tuner::slurm::run_step(dir, clock) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("tuner trial {}: {e:#}", dir.display());
+                    Exit::Failure.into()
+                }
+            };
+        }
+        None => {}
+    }
+    if cli.launcher == LauncherArg::Slurm && cli.mode == Mode::Inproc {
+        Cli::command()
+            .error(
+                clap::error::ErrorKind::ArgumentConflict,
+                "--launcher slurm starts pipeline trials as job steps: add --mode pipeline",
+            )
+            .exit();
     }
     match run(cli) {
         Ok(exit) => exit.into(),

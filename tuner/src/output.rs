@@ -65,24 +65,44 @@ pub const TIMING_COLUMNS: [&str; 6] = [
     "cpu_s",
 ];
 
-/// The header of `history.csv`, with the timing columns of real-time trials
-/// when `timed`.
-pub fn history_header_of(plan: &Plan, timed: bool) -> String {
+/// Which columns `history.csv` has beyond the search's own.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Extra {
+    /// Real-time trials: [`TIMING_COLUMNS`].
+    pub timing: bool,
+    /// Slurm steps: `attempts`, how many steps a trial took.
+    pub attempts: bool,
+}
+
+impl Extra {
+    pub fn of(mode: &TrialMode) -> Extra {
+        Extra {
+            timing: mode.timed(),
+            attempts: mode.launcher() == "slurm",
+        }
+    }
+}
+
+/// The header of `history.csv` with the columns `extra` adds.
+pub fn history_header_of(plan: &Plan, extra: Extra) -> String {
     let mut header = history_header(plan);
-    if timed {
+    if extra.timing {
         for c in TIMING_COLUMNS {
             header.push(',');
             header.push_str(c);
         }
+    }
+    if extra.attempts {
+        header.push_str(",attempts");
     }
     header
 }
 
 /// One row of `history.csv` under [`history_header_of`]: a trial without
 /// timing (one that failed) leaves its timing columns empty.
-pub fn history_line_of(row: &TrialRow, timed: bool) -> String {
+pub fn history_line_of(row: &TrialRow, extra: Extra) -> String {
     let mut line = history_line(row);
-    if timed {
+    if extra.timing {
         let cols = match &row.evaluation.timing {
             Some(t) => [
                 format!("{:?}", t.loop_latency_p50_us),
@@ -98,6 +118,10 @@ pub fn history_line_of(row: &TrialRow, timed: bool) -> String {
             line.push(',');
             line.push_str(&c);
         }
+    }
+    if extra.attempts {
+        line.push(',');
+        line.push_str(&row.attempts.to_string());
     }
     line
 }
@@ -166,26 +190,24 @@ fn spread_columns(s: &Spread) -> [String; 10] {
 pub struct HistoryWriter {
     path: PathBuf,
     out: BufWriter<File>,
-    timed: bool,
+    extra: Extra,
 }
 
 impl HistoryWriter {
-    /// `timed`: the trials are real-time pipelines, whose timing gets
-    /// columns of its own.
-    pub fn create(path: &Path, plan: &Plan, timed: bool) -> Result<HistoryWriter, OutputError> {
+    pub fn create(path: &Path, plan: &Plan, extra: Extra) -> Result<HistoryWriter, OutputError> {
         let file = File::create(path).map_err(io(path))?;
         let mut w = HistoryWriter {
             path: path.to_path_buf(),
             out: BufWriter::new(file),
-            timed,
+            extra,
         };
-        writeln!(w.out, "{}", history_header_of(plan, timed)).map_err(io(path))?;
+        writeln!(w.out, "{}", history_header_of(plan, extra)).map_err(io(path))?;
         Ok(w)
     }
 
     pub fn append(&mut self, rows: &[TrialRow]) -> Result<(), OutputError> {
         for r in rows {
-            writeln!(self.out, "{}", history_line_of(r, self.timed)).map_err(io(&self.path))?;
+            writeln!(self.out, "{}", history_line_of(r, self.extra)).map_err(io(&self.path))?;
         }
         self.out.flush().map_err(io(&self.path))
     }
@@ -338,6 +360,7 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
         "scenario": file.scenario.name,
         "mode": info.mode.as_str(),
         "clock": info.mode.clock(),
+        "launcher": info.mode.launcher(),
         "jobs": match info.mode { TrialMode::Pipeline { jobs, .. } => Some(*jobs), TrialMode::Inproc => None },
         "threads": match info.mode { TrialMode::Inproc => Some(info.threads), TrialMode::Pipeline { .. } => None },
         "seed": s.seed,

@@ -8,20 +8,30 @@ use std::sync::Mutex;
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::Scenario;
 
-use super::{Options, TrialMode};
+use super::{Launcher, Options, TrialMode};
 use crate::cost::Trial;
-use crate::trial;
+use crate::{slurm, trial};
+
+/// A batch's trials in order, and how many times each was started.
+pub(super) struct Batch {
+    pub trials: Vec<Trial>,
+    pub attempts: Vec<u32>,
+}
 
 /// Run a batch of trials in order of `labels`; results come back in order.
-pub(super) fn run_batch(
-    options: &Options<'_>,
-    labels: &[String],
-    scenarios: &[Scenario],
-) -> Vec<Trial> {
-    match options.mode {
-        TrialMode::Inproc => trial::inproc_trials(scenarios),
-        TrialMode::Pipeline { jobs, clock } => run_pipelines(
-            (jobs, clock),
+pub(super) fn run_batch(options: &Options<'_>, labels: &[String], scenarios: &[Scenario]) -> Batch {
+    match &options.mode {
+        TrialMode::Inproc => {
+            let trials = trial::inproc_trials(scenarios);
+            let attempts = vec![1; trials.len()];
+            Batch { trials, attempts }
+        }
+        TrialMode::Pipeline {
+            jobs,
+            clock,
+            launcher,
+        } => run_pipelines(
+            (*jobs, *clock, launcher),
             &options.dir.join("trials"),
             options.keep_trials,
             labels,
@@ -32,34 +42,40 @@ pub(super) fn run_batch(
 
 /// `jobs` threads, each running the next pipeline trial not yet started.
 fn run_pipelines(
-    (jobs, clock): (usize, ClockMode),
+    (jobs, clock, launcher): (usize, ClockMode, &Launcher),
     trials_dir: &Path,
     keep: bool,
     labels: &[String],
     scenarios: &[Scenario],
-) -> Vec<Trial> {
+) -> Batch {
     let n = scenarios.len();
     let next = AtomicUsize::new(0);
-    let results: Vec<Mutex<Option<Trial>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    let results: Vec<Mutex<Option<(Trial, u32)>>> = (0..n).map(|_| Mutex::new(None)).collect();
     std::thread::scope(|scope| {
-        for _ in 0..jobs.clamp(1, n.max(1)) {
+        for _ in 0..jobs.min(n) {
             scope.spawn(|| {
                 while let Some(i) = claim(&next, n) {
                     let dir = trials_dir.join(&labels[i]);
-                    let trial = pipeline_trial(&scenarios[i], &dir, clock, keep);
-                    *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(trial);
+                    let done = match launcher {
+                        Launcher::Local => (pipeline_trial(&scenarios[i], &dir, clock, keep), 1),
+                        Launcher::Slurm { exe, retries } => {
+                            slurm::step_trial(exe, *retries, &scenarios[i], &dir, clock, keep)
+                        }
+                    };
+                    *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(done);
                 }
             });
         }
     });
-    results
+    let (trials, attempts) = results
         .into_iter()
         .map(|m| {
             m.into_inner()
                 .unwrap_or_else(|e| e.into_inner())
-                .unwrap_or_else(|| Trial::Failed("the trial never ran".to_string()))
+                .unwrap_or_else(|| (Trial::Failed("the trial never ran".to_string()), 0))
         })
-        .collect()
+        .unzip();
+    Batch { trials, attempts }
 }
 
 /// The index of the next trial to run, if any is left.

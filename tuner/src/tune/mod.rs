@@ -25,8 +25,33 @@ use batch::run_batch;
 pub enum TrialMode {
     /// `inproc::run` on the current rayon pool, one trial per task.
     Inproc,
-    /// Whole pipelines with the clock `clock`, `jobs` at a time.
-    Pipeline { jobs: usize, clock: ClockMode },
+    /// Whole pipelines with the clock `clock`, `jobs` at a time, started
+    /// by `launcher`.
+    Pipeline {
+        jobs: usize,
+        clock: ClockMode,
+        launcher: Launcher,
+    },
+}
+
+/// Who starts a pipeline trial.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Launcher {
+    /// This process, one thread per trial at a time.
+    Local,
+    /// A Slurm job step each (`srun --exclusive -N1 -n1 <exe> trial DIR`),
+    /// its input and result in the trial's directory; a step that fails is
+    /// run again up to `retries` times.
+    Slurm { exe: PathBuf, retries: u32 },
+}
+
+impl Launcher {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Launcher::Local => "local",
+            Launcher::Slurm { .. } => "slurm",
+        }
+    }
 }
 
 impl TrialMode {
@@ -42,6 +67,14 @@ impl TrialMode {
         match self {
             TrialMode::Inproc => "inproc",
             TrialMode::Pipeline { clock, .. } => clock.as_str(),
+        }
+    }
+
+    /// `local` or `slurm`; in process is local.
+    pub fn launcher(&self) -> &'static str {
+        match self {
+            TrialMode::Inproc => "local",
+            TrialMode::Pipeline { launcher, .. } => launcher.as_str(),
         }
     }
 
@@ -81,6 +114,9 @@ pub struct TrialRow {
     pub evaluation: Evaluation,
     /// The spread over the cases, with `[tuning.robust]`.
     pub robust: Option<Spread>,
+    /// How many times its trials were started (the most over its cases):
+    /// more than 1 where a Slurm step failed and was run again.
+    pub attempts: u32,
 }
 
 /// What the observer is told as the tuning goes.
@@ -237,11 +273,13 @@ fn run_baseline(
     options: &Options<'_>,
     point: &[f64],
 ) -> Result<(Option<TrialRow>, CostModel), TuneError> {
-    let trials = run_batch(
+    let batch = run_batch(
         options,
         &plan.cases.labels("baseline"),
         &plan.cases.scenarios(base),
     );
+    let attempts = batch.attempts.iter().copied().max().unwrap_or(1);
+    let trials = batch.trials;
     check_pipeline_runs(&options.mode, "baseline", &trials)?;
     let mut model = CostModel::new(base, &plan.constraints);
     if plan.constraints.uc_inf_max_from_scenario {
@@ -260,6 +298,7 @@ fn run_baseline(
             values: values_of(plan, base),
             evaluation,
             robust,
+            attempts,
         });
     Ok((row, model))
 }
@@ -378,12 +417,12 @@ impl Search<'_> {
             .iter()
             .flat_map(|x| cases.scenarios(&self.plan.space.apply(self.base, x)))
             .collect();
-        let trials = run_batch(self.options, &labels, &scenarios);
-        if let Err(e) = check_pipeline_runs(&self.options.mode, &g.to_string(), &trials) {
+        let batch = run_batch(self.options, &labels, &scenarios);
+        if let Err(e) = check_pipeline_runs(&self.options.mode, &g.to_string(), &batch.trials) {
             found.error = Some(e);
             return None;
         }
-        let rows = self.rows(g, xs, &trials)?;
+        let rows = self.rows(g, xs, &batch.trials, &batch.attempts)?;
         let costs = rows.iter().map(|r| r.evaluation.cost).collect();
         found.pending = rows;
         Some(costs)
@@ -391,12 +430,22 @@ impl Search<'_> {
 
     /// The costed rows of a generation, from its trials in particle then
     /// case order; `None` if a trial was interrupted.
-    fn rows(&self, g: u32, xs: &[Vec<f64>], trials: &[Trial]) -> Option<Vec<TrialRow>> {
+    fn rows(
+        &self,
+        g: u32,
+        xs: &[Vec<f64>],
+        trials: &[Trial],
+        attempts: &[u32],
+    ) -> Option<Vec<TrialRow>> {
         let per_candidate = self.plan.cases.len().max(1);
         xs.iter()
-            .zip(trials.chunks(per_candidate))
+            .zip(
+                trials
+                    .chunks(per_candidate)
+                    .zip(attempts.chunks(per_candidate)),
+            )
             .enumerate()
-            .map(|(i, (x, t))| {
+            .map(|(i, (x, (t, a)))| {
                 let (evaluation, robust) = self.plan.cases.cost(self.model, t)?;
                 Some(TrialRow {
                     generation: Some(g),
@@ -405,6 +454,7 @@ impl Search<'_> {
                     values: self.plan.space.values(x),
                     evaluation,
                     robust,
+                    attempts: a.iter().copied().max().unwrap_or(1),
                 })
             })
             .collect()
