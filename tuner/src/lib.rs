@@ -16,6 +16,7 @@ pub mod cost;
 pub mod output;
 pub mod plan;
 pub mod pso;
+pub mod resume;
 pub mod robust;
 pub mod slurm;
 pub mod space;

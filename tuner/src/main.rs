@@ -14,6 +14,7 @@ use clap::{CommandFactory, Parser, Subcommand};
 use nbeam_shared::config::ClockMode;
 use nbeam_shared::exit::Exit;
 use nbeam_tuner::output::{self, HistoryWriter, OutputError, RunInfo};
+use nbeam_tuner::resume::Resumed;
 use nbeam_tuner::tune::{Event, Launcher, Options, Report, TrialMode, TrialRow};
 use nbeam_tuner::{LoadError, Plan, TuningFile};
 
@@ -65,6 +66,11 @@ struct Cli {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Continue the interrupted campaign in RUN_DIR (its tuning directory),
+    /// taking every trial its history.csv finished from there: run it with
+    /// the tuning file and options that started it.
+    #[arg(long, value_name = "RUN_DIR")]
+    resume: Option<PathBuf>,
     /// Keep the run directory of every pipeline trial (failed ones are always kept).
     #[arg(long)]
     keep_trials: bool,
@@ -128,7 +134,10 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     let mode = trial_mode(&cli);
     prepare_trials(&cli)?;
     interrupt::install().context("installing the SIGINT/SIGTERM handler")?;
-    let dir = tuning_dir(&cli, &file)?;
+    let (dir, resumed) = match &cli.resume {
+        None => (tuning_dir(&cli, &file)?, None),
+        Some(dir) => (dir.clone(), Some(resume_from(dir, &plan)?)),
+    };
     let mut written = Written::create(&dir, &plan, output::Extra::of(&mode))?;
     let show = !cli.json && std::io::stderr().is_terminal();
     let mut progress = Progress::new(show, plan.settings.generations);
@@ -138,6 +147,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
         dir: dir.clone(),
         keep_trials: cli.keep_trials,
         stop: Some(&interrupt::STOP),
+        resume: resumed.as_ref(),
     };
     let report = nbeam_tuner::tune(&file, &plan, &options, &mut |event| match event {
         Event::Baseline(row) => progress.baseline(row),
@@ -216,6 +226,18 @@ fn prepare_trials(cli: &Cli) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The finished trials of the campaign in `dir`; its history moves aside
+/// to `history.before-resume.csv` (kept) and the campaign writes a whole
+/// new one, the resumed rows in their places.
+fn resume_from(dir: &Path, plan: &Plan) -> anyhow::Result<Resumed> {
+    let history = dir.join("history.csv");
+    let resumed = Resumed::load(&history, plan)?;
+    let aside = dir.join("history.before-resume.csv");
+    std::fs::rename(&history, &aside)
+        .with_context(|| format!("moving {} to {}", history.display(), aside.display()))?;
+    Ok(resumed)
 }
 
 fn tuning_dir(cli: &Cli, file: &TuningFile) -> anyhow::Result<PathBuf> {

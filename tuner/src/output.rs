@@ -371,6 +371,7 @@ pub fn summary(file: &TuningFile, plan: &Plan, report: &Report, info: &RunInfo<'
         "interrupted": report.interrupted(),
         "stall": stall_json(plan, report),
         "trials": report.trials,
+        "resumed_trials": report.resumed,
         "failed_trials": report.failed_trials(),
         "wall_s": report.wall_s,
         "trials_per_second": report.trials_per_second(),

@@ -362,6 +362,91 @@ fn realtime_trials_record_their_timing_and_pay_for_their_misses() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--mode pipeline"));
 }
 
+/// `--resume`: an interrupted campaign continued from its history.csv
+/// runs only the trials it had not finished and ends with the history and
+/// best of an uninterrupted run.
+#[test]
+fn a_resumed_campaign_runs_only_what_was_left_and_ends_as_if_never_stopped() {
+    let scratch = Scratch::new("resume");
+    let short = SCENARIO_71.replace("duration = 10.0", "duration = 1.0");
+    let body = "[tuning]\nparticles = 3\ngenerations = 3\nseed = 11\ninclude_scenario = false\n[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n\"surface.delta\" = [1.0, 40.0]\n";
+    let cfg = scratch.file("c.toml", &format!("{short}\n{body}"));
+    let cfg = cfg.to_str().expect("utf-8");
+    let full = tuner(&[
+        cfg,
+        "--json",
+        "--mode",
+        "pipeline",
+        "--out",
+        scratch.0.join("full").to_str().expect("utf-8"),
+    ]);
+    assert_succeeded(&full);
+    let full = json_of(&full);
+    let whole = history(&out_dir(&full));
+    assert_eq!(whole.len(), 1 + 9);
+    // What an interruption after four trials leaves: the first generation
+    // and one row of the second.
+    let cut = scratch.0.join("cut");
+    std::fs::create_dir_all(&cut).expect("dir");
+    std::fs::write(
+        cut.join("history.csv"),
+        format!("{}\n", whole[..5].join("\n")),
+    )
+    .expect("write");
+    let o = tuner(&[
+        cfg,
+        "--json",
+        "--mode",
+        "pipeline",
+        "--keep-trials",
+        "--resume",
+        cut.to_str().expect("utf-8"),
+    ]);
+    assert_succeeded(&o);
+    let resumed = json_of(&o);
+    assert_eq!(resumed["resumed_trials"], 4);
+    assert_eq!(resumed["trials"], 9);
+    assert_eq!(resumed["best"], full["best"]);
+    assert_eq!(history(&cut), whole, "the same history, row for row");
+    let mut ran: Vec<String> = std::fs::read_dir(cut.join("trials"))
+        .expect("trials kept")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    ran.sort();
+    assert_eq!(
+        ran,
+        [
+            "baseline",
+            "g0001-p0001",
+            "g0001-p0002",
+            "g0002-p0000",
+            "g0002-p0001",
+            "g0002-p0002"
+        ]
+    );
+    assert!(cut.join("history.before-resume.csv").is_file());
+
+    // Another campaign's history is refused by name, not silently mixed in.
+    let other = scratch.file(
+        "other.toml",
+        &format!(
+            "{short}\n{}",
+            body.replace("\"surface.delta\" = [1.0, 40.0]\n", "")
+        ),
+    );
+    let o = tuner(&[
+        other.to_str().expect("utf-8"),
+        "--resume",
+        cut.to_str().expect("utf-8"),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(
+        err.contains("history.csv") && err.contains("not this campaign's"),
+        "{err}"
+    );
+}
+
 /// The shipped robust example through the binary: every candidate costed
 /// on its 60 cases, the spread in the summary and in `history.csv`.
 #[test]

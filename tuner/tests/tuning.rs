@@ -148,6 +148,7 @@ fn the_stop_flag_ends_the_tuning_after_the_current_generation() {
         dir: std::env::temp_dir(),
         keep_trials: false,
         stop: Some(&stop),
+        resume: None,
     };
     let mut generations_seen = 0;
     let report = nbeam_tuner::tune(&file, &plan, &options, &mut |e| {

@@ -13,6 +13,7 @@ use crate::config::TuningFile;
 use crate::cost::{CostModel, Evaluation, Status, Trial};
 use crate::plan::Plan;
 use crate::pso::{self, StopReason};
+use crate::resume::Resumed;
 use crate::robust::Spread;
 use crate::space::{Dimension, Value};
 
@@ -99,6 +100,9 @@ pub struct Options<'a> {
     pub keep_trials: bool,
     /// Set it to stop after the current generation.
     pub stop: Option<&'a AtomicBool>,
+    /// An earlier run of this campaign: its finished trials are not run
+    /// again.
+    pub resume: Option<&'a Resumed>,
 }
 
 /// One costed trial.
@@ -147,6 +151,8 @@ pub struct Report {
     pub baseline: Option<TrialRow>,
     pub history: Vec<TrialRow>,
     pub best: Option<TrialRow>,
+    /// Candidates taken from the resumed campaign's history, not run.
+    pub resumed: u64,
     pub generations: u32,
     /// Candidates the swarm costed (the baseline not included); each ran
     /// one trial per case.
@@ -227,6 +233,7 @@ pub fn tune(
             baseline: None,
             history: Vec::new(),
             best: None,
+            resumed: 0,
             generations: 0,
             trials: 0,
             cases: plan.cases.len(),
@@ -255,6 +262,7 @@ pub fn tune(
         baseline: Some(baseline),
         history: found.history,
         best: found.best,
+        resumed: found.resumed,
         generations: outcome.generations,
         trials: outcome.trials,
         cases: plan.cases.len(),
@@ -338,6 +346,8 @@ fn check_pipeline_runs(
 /// What the swarm's generations have found so far.
 #[derive(Default)]
 struct Found {
+    /// Rows taken from the resumed campaign instead of run.
+    resumed: u64,
     history: Vec<TrialRow>,
     /// The rows of the generation just evaluated, until it is recorded.
     pending: Vec<TrialRow>,
@@ -408,44 +418,76 @@ impl Search<'_> {
     /// was interrupted, or the pipeline cannot run).
     fn evaluate(&self, found: &mut Found, g: u32, xs: &[Vec<f64>]) -> Option<Vec<f64>> {
         let cases = &self.plan.cases;
+        let resumed: Vec<Option<TrialRow>> = xs
+            .iter()
+            .enumerate()
+            .map(|(i, x)| self.resumed_row(g, i, x))
+            .collect();
+        let todo: Vec<usize> = (0..xs.len()).filter(|&i| resumed[i].is_none()).collect();
         // Every case of every particle in one batch, so that all the
         // workers stay busy until the generation's last trial.
-        let labels: Vec<String> = (0..xs.len())
+        let labels: Vec<String> = todo
+            .iter()
             .flat_map(|i| cases.labels(&format!("g{g:04}-p{i:04}")))
             .collect();
-        let scenarios: Vec<Scenario> = xs
+        let scenarios: Vec<Scenario> = todo
             .iter()
-            .flat_map(|x| cases.scenarios(&self.plan.space.apply(self.base, x)))
+            .flat_map(|&i| cases.scenarios(&self.plan.space.apply(self.base, &xs[i])))
             .collect();
         let batch = run_batch(self.options, &labels, &scenarios);
         if let Err(e) = check_pipeline_runs(&self.options.mode, &g.to_string(), &batch.trials) {
             found.error = Some(e);
             return None;
         }
-        let rows = self.rows(g, xs, &batch.trials, &batch.attempts)?;
+        let ran = self.rows(g, (&todo, xs), &batch.trials, &batch.attempts)?;
+        found.resumed += (xs.len() - todo.len()) as u64;
+        let mut ran = ran.into_iter();
+        let rows: Vec<TrialRow> = resumed
+            .into_iter()
+            .map(|r| r.or_else(|| ran.next()))
+            .collect::<Option<_>>()?;
         let costs = rows.iter().map(|r| r.evaluation.cost).collect();
         found.pending = rows;
         Some(costs)
     }
 
-    /// The costed rows of a generation, from its trials in particle then
-    /// case order; `None` if a trial was interrupted.
+    /// Particle `i`'s row of generation `g` from the resumed campaign, if
+    /// it costed this very candidate.
+    fn resumed_row(&self, g: u32, i: usize, x: &[f64]) -> Option<TrialRow> {
+        let values = self.plan.space.values(x);
+        let text: Vec<String> = values.iter().map(Value::text).collect();
+        let done = self.options.resume?.get(g, i, &text)?;
+        Some(TrialRow {
+            generation: Some(g),
+            particle: i,
+            position: x.to_vec(),
+            values,
+            evaluation: done.evaluation.clone(),
+            robust: None,
+            attempts: done.attempts,
+        })
+    }
+
+    /// The costed rows of the particles `indices` of a generation, from
+    /// their trials in particle then case order; `None` if a trial was
+    /// interrupted.
     fn rows(
         &self,
         g: u32,
-        xs: &[Vec<f64>],
+        (indices, xs): (&[usize], &[Vec<f64>]),
         trials: &[Trial],
         attempts: &[u32],
     ) -> Option<Vec<TrialRow>> {
         let per_candidate = self.plan.cases.len().max(1);
-        xs.iter()
+        indices
+            .iter()
             .zip(
                 trials
                     .chunks(per_candidate)
                     .zip(attempts.chunks(per_candidate)),
             )
-            .enumerate()
-            .map(|(i, (x, (t, a)))| {
+            .map(|(&i, (t, a))| {
+                let x = &xs[i];
                 let (evaluation, robust) = self.plan.cases.cost(self.model, t)?;
                 Some(TrialRow {
                     generation: Some(g),

@@ -13,6 +13,7 @@ pub fn run(file: &TuningFile, plan: &Plan) -> Report {
         dir: std::env::temp_dir(),
         keep_trials: false,
         stop: None,
+        resume: None,
     };
     nbeam_tuner::tune(file, plan, &options, &mut |_| {}).expect("tunes")
 }
