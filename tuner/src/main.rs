@@ -210,6 +210,12 @@ fn trial_mode(cli: &Cli) -> TrialMode {
 
 /// The thread pool of in-process trials, or iceoryx2 for pipeline trials.
 fn prepare_trials(cli: &Cli) -> anyhow::Result<()> {
+    if cli.launcher == LauncherArg::Slurm && std::env::var_os("SLURM_JOB_ID").is_none() {
+        eprintln!(
+            "tuner: warning: not inside a Slurm allocation, so every trial becomes a job of its own \
+             and waits for the scheduler; start the tuner under salloc or sbatch"
+        );
+    }
     match (cli.mode, cli.jobs) {
         (Mode::Inproc, Some(j)) => rayon::ThreadPoolBuilder::new()
             .num_threads(usize::from(j))
