@@ -8,30 +8,11 @@ use std::time::{Duration, Instant};
 use nbeam_shared::Scenario;
 use serde_json::Value;
 
+mod common;
+
+use common::{json_of, Scratch};
+
 const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(tag: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("nbeam-tuner-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("scratch dir");
-        Scratch(dir)
-    }
-
-    fn file(&self, name: &str, text: &str) -> PathBuf {
-        let p = self.0.join(name);
-        std::fs::write(&p, text).expect("write");
-        p
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// The tuner, its pipeline trials in this test binary's iceoryx2 domain.
 fn tuner_command() -> Command {
@@ -42,16 +23,6 @@ fn tuner_command() -> Command {
 
 fn tuner(args: &[&str]) -> Output {
     tuner_command().args(args).output().expect("tuner runs")
-}
-
-fn json_of(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not one JSON object ({e}); status {:?}; stderr {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
 }
 
 fn assert_succeeded(out: &Output) {

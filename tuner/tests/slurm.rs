@@ -5,11 +5,15 @@
 //! a step that cannot run costed as failed.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
+
+mod common;
+
+use common::{json_of, Scratch};
 
 const SCENARIO_71: &str = include_str!("../../configs/paper-7.1-tsmc.toml");
 const CLUSTER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../testkit/slurm/cluster.sh");
@@ -63,34 +67,16 @@ fn with_cluster(test: impl FnOnce(&Cluster)) {
     }
 }
 
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(tag: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("nbeam-slurm-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("scratch dir");
-        Scratch(dir)
-    }
-
-    fn campaign(&self, name: &str, duration: &str, particles: u32, generations: u32) -> String {
-        let text = SCENARIO_71.replace("duration = 10.0", &format!("duration = {duration}"));
-        let path = self.0.join(name);
-        std::fs::write(
-            &path,
-            format!(
-                "{text}\n[tuning]\nparticles = {particles}\ngenerations = {generations}\nseed = 5\ninclude_scenario = false\n[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n\"surface.delta\" = [1.0, 40.0]\n"
-            ),
-        )
-        .expect("write");
-        path.to_str().expect("utf-8").to_string()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
+/// A tuning file of 7.1 with `duration` and a small swarm, in `scratch`.
+fn campaign(scratch: &Scratch, duration: &str, particles: u32, generations: u32) -> String {
+    let text = SCENARIO_71.replace("duration = 10.0", &format!("duration = {duration}"));
+    let path = scratch.file(
+        "c.toml",
+        &format!(
+            "{text}\n[tuning]\nparticles = {particles}\ngenerations = {generations}\nseed = 5\ninclude_scenario = false\n[tuning.parameters]\n\"observer.k\" = [1.0, 10.0]\n\"surface.delta\" = [1.0, 40.0]\n"
+        ),
+    );
+    path.to_str().expect("utf-8").to_string()
 }
 
 fn tuner_command(conf: Option<&Path>) -> Command {
@@ -100,16 +86,6 @@ fn tuner_command(conf: Option<&Path>) -> Command {
         cmd.env("SLURM_CONF", conf);
     }
     cmd
-}
-
-fn json_of(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not one JSON object ({e}); status {:?}; stderr {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
 }
 
 fn history(summary: &Value) -> Vec<String> {
@@ -132,7 +108,7 @@ fn without_attempts(line: &str) -> String {
 fn a_lockstep_campaign_through_slurm_is_the_local_one_bit_for_bit() {
     with_cluster(|c| {
         let scratch = Scratch::new("same");
-        let cfg = scratch.campaign("c.toml", "1.0", 3, 2);
+        let cfg = campaign(&scratch, "1.0", 3, 2);
         let run = |launcher: &str, out: &str| {
             let out = scratch.0.join(out);
             let o = tuner_command(Some(&c.conf()))
@@ -183,7 +159,7 @@ fn a_killed_step_is_run_again_and_the_campaign_completes() {
     with_cluster(|c| {
         let scratch = Scratch::new("kill");
         // Real-time trials of one second: long enough to be caught running.
-        let cfg = scratch.campaign("c.toml", "1.0", 2, 1);
+        let cfg = campaign(&scratch, "1.0", 2, 1);
         let out = scratch.0.join("out");
         let child = tuner_command(Some(&c.conf()))
             .args([
@@ -289,7 +265,7 @@ fn a_step_that_cannot_run_is_retried_then_costed_as_failed() {
         .status()
         .expect("chmod");
     assert!(chmod.success());
-    let cfg = scratch.campaign("c.toml", "1.0", 2, 1);
+    let cfg = campaign(&scratch, "1.0", 2, 1);
     let path = format!(
         "{}:{}",
         bin.display(),

@@ -31,3 +31,38 @@ pub fn in_pool(threads: usize, file: &TuningFile, plan: &Plan) -> Report {
 pub fn history_lines(r: &Report) -> Vec<String> {
     r.history.iter().map(output::history_line).collect()
 }
+
+/// A scratch directory of this test process, removed when dropped.
+pub struct Scratch(pub std::path::PathBuf);
+
+impl Scratch {
+    pub fn new(tag: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("nbeam-tuner-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("scratch dir");
+        Scratch(dir)
+    }
+
+    pub fn file(&self, name: &str, text: &str) -> std::path::PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).expect("write");
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A command's stdout as the one JSON object it prints.
+pub fn json_of(out: &std::process::Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON object ({e}); status {:?}; stderr {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
