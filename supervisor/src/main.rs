@@ -6,7 +6,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use nbeam_shared::config::{ClockMode, DEFAULT_LIVE_LISTEN};
+use nbeam_shared::config::{ClockMode, RtProfile, DEFAULT_LIVE_LISTEN};
 use nbeam_shared::{ConfigError, Scenario};
 use nbeam_supervisor::node_dispatch;
 use nbeam_supervisor::scenarios;
@@ -50,6 +50,14 @@ enum Command {
         /// an address beyond loopback exposes).
         #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = DEFAULT_LIVE_LISTEN)]
         live: Option<String>,
+        /// Apply the real-time profile to the loop processes (SCHED_FIFO
+        /// 50/49/48, a 0 µs wake-up latency request, locked memory), where
+        /// pipeline.rt_profile would not; a refused option is reported.
+        #[arg(long, conflicts_with = "no_rt")]
+        rt: bool,
+        /// Leave the real-time profile off (its default, "auto", is on as root).
+        #[arg(long)]
+        no_rt: bool,
     },
     /// Check a scenario without running the loop: validate it, start only its
     /// plant (or actuator) and compare the sample types it offers with the ABI.
@@ -331,17 +339,32 @@ fn spillover_study(
     Ok(())
 }
 
-fn run(
-    config: Option<PathBuf>,
+/// What `supervisor run` was told besides the scenario.
+struct RunFlags {
     mode: Option<ClockMode>,
     duration: Option<f64>,
     out: PathBuf,
-    json_out: bool,
+    json: bool,
     report: bool,
     live: Option<String>,
-) -> anyhow::Result<nbeam_shared::exit::Exit> {
+    rt_profile: Option<RtProfile>,
+}
+
+fn run(config: Option<PathBuf>, flags: RunFlags) -> anyhow::Result<nbeam_shared::exit::Exit> {
     use std::io::IsTerminal;
-    let scenario = load(config.as_ref())?;
+    let RunFlags {
+        mode,
+        duration,
+        out,
+        json: json_out,
+        report,
+        live,
+        rt_profile,
+    } = flags;
+    let mut scenario = load(config.as_ref())?;
+    if let Some(p) = rt_profile {
+        scenario.pipeline.rt_profile = p;
+    }
     let options = pipeline::RunOptions {
         mode,
         duration,
@@ -394,6 +417,8 @@ fn main() -> ExitCode {
         json: false,
         no_report: false,
         live: None,
+        rt: false,
+        no_rt: false,
     });
     let result = match command {
         Command::Node(node) => return node.run(),
@@ -405,7 +430,24 @@ fn main() -> ExitCode {
             json,
             no_report,
             live,
-        } => match run(config, mode, duration, out, json, !no_report, live) {
+            rt,
+            no_rt,
+        } => match run(
+            config,
+            RunFlags {
+                mode,
+                duration,
+                out,
+                json,
+                report: !no_report,
+                live,
+                rt_profile: match (rt, no_rt) {
+                    (true, _) => Some(RtProfile::On),
+                    (_, true) => Some(RtProfile::Off),
+                    _ => None,
+                },
+            },
+        ) {
             Ok(code) => return code.into(),
             Err(e) => Err(e),
         },

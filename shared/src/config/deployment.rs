@@ -55,6 +55,44 @@ pub struct PipelineConfig {
     /// The live stream (`[pipeline.live]`); absent: none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub live: Option<LiveConfig>,
+    /// The real-time profile of the loop processes in real time (see
+    /// [`RtProfile`]).
+    #[serde(default)]
+    pub rt_profile: RtProfile,
+}
+
+/// The measured best set of real-time options for the plant, estimator and
+/// controller in real time: SCHED_FIFO priorities 50, 49, 48, a
+/// `/dev/cpu_dma_latency` request of 0 µs, locked memory and the short
+/// timer slack. A role's own `[processes.<role>]` keys win over it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RtProfile {
+    /// On where the process may use it (effective user root), else off.
+    #[default]
+    Auto,
+    On,
+    Off,
+}
+
+impl RtProfile {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            RtProfile::Auto => "auto",
+            RtProfile::On => "on",
+            RtProfile::Off => "off",
+        }
+    }
+
+    /// Whether the profile applies in this process.
+    pub fn enabled(&self) -> bool {
+        match self {
+            RtProfile::On => true,
+            RtProfile::Off => false,
+            // SAFETY: geteuid has no preconditions and cannot fail.
+            RtProfile::Auto => (unsafe { libc::geteuid() }) == 0,
+        }
+    }
 }
 
 /// The logger's Foxglove WebSocket server (docs/live.md).
@@ -119,6 +157,7 @@ impl Default for PipelineConfig {
             flush_interval: default_flush_interval(),
             csv: false,
             live: None,
+            rt_profile: RtProfile::default(),
         }
     }
 }

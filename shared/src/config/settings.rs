@@ -46,6 +46,18 @@ impl ProcessesConfig {
 }
 
 /// The wait strategy a role uses when its section names none.
+/// The real-time profile's SCHED_FIFO priority of a loop process, highest
+/// for the plant, which keeps the clock; `None` for the logger, which is
+/// off the loop.
+pub fn profile_priority(role: Role) -> Option<u8> {
+    match role {
+        Role::Plant => Some(50),
+        Role::Estimator => Some(49),
+        Role::Controller => Some(48),
+        Role::Logger => None,
+    }
+}
+
 pub fn default_wait(role: Role, mode: ClockMode) -> WaitStrategy {
     match (role, mode) {
         // A polling logger keeps its wake-ups off the loop's path: each
@@ -77,7 +89,7 @@ impl Scenario {
             command: cfg.and_then(|p| p.command.clone()),
             wait,
             poll_ns: us_to_ns(cfg.and_then(|c| c.poll_us).unwrap_or(DEFAULT_POLL_US)),
-            realtime: self.realtime_options(cfg, strategy),
+            realtime: self.realtime_options(role, cfg, strategy),
             input_timeout_s: cfg
                 .and_then(|p| p.input_timeout)
                 .unwrap_or(self.pipeline.input_timeout),
@@ -95,14 +107,24 @@ impl Scenario {
     /// pre-wake margin.
     fn realtime_options(
         &self,
+        role: Role,
         cfg: Option<&ProcessConfig>,
         strategy: WaitStrategy,
     ) -> Option<ProcessConfig> {
         let mut cfg = cfg.cloned();
+        let realtime = self.pipeline.mode == ClockMode::Realtime;
         let sleeps_to_deadlines = matches!(strategy, WaitStrategy::Hybrid | WaitStrategy::Spin);
-        if self.pipeline.mode == ClockMode::Realtime && sleeps_to_deadlines {
+        if realtime && sleeps_to_deadlines {
             let c = cfg.get_or_insert_with(Default::default);
             c.timer_slack_ns = c.timer_slack_ns.or(Some(DEFAULT_TIMER_SLACK_NS));
+        }
+        if let (true, Some(priority)) = (realtime, profile_priority(role)) {
+            if self.pipeline.rt_profile.enabled() {
+                let c = cfg.get_or_insert_with(Default::default);
+                c.fifo_priority = c.fifo_priority.or(Some(priority));
+                c.cpu_dma_latency_us = c.cpu_dma_latency_us.or(Some(0));
+                c.mlockall = true;
+            }
         }
         cfg
     }

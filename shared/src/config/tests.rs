@@ -168,3 +168,46 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_real_time_profile_sets_the_loop_processes_in_real_time_only() {
+    use crate::role::Role;
+    let mut s = Scenario::from_toml_str(adaptive_text(), "adaptive").expect("parses");
+    s.pipeline.mode = ClockMode::Realtime;
+    s.pipeline.rt_profile = RtProfile::On;
+    for (role, priority) in [
+        (Role::Plant, 50),
+        (Role::Estimator, 49),
+        (Role::Controller, 48),
+    ] {
+        let rt = s.settings(role).realtime.expect("options");
+        assert_eq!(rt.fifo_priority, Some(priority), "{role:?}");
+        assert_eq!(rt.cpu_dma_latency_us, Some(0), "{role:?}");
+        assert!(rt.mlockall, "{role:?}");
+    }
+    let logger = s.settings(Role::Logger).realtime;
+    assert!(logger.is_none_or(|c| c.fifo_priority.is_none() && !c.mlockall));
+    // A role's own keys win.
+    s.processes.controller = Some(ProcessConfig {
+        fifo_priority: Some(10),
+        cpu_dma_latency_us: Some(20),
+        ..ProcessConfig::default()
+    });
+    let rt = s.settings(Role::Controller).realtime.expect("options");
+    assert_eq!(
+        (rt.fifo_priority, rt.cpu_dma_latency_us),
+        (Some(10), Some(20))
+    );
+    // Off, or in lockstep, nothing of it.
+    s.pipeline.rt_profile = RtProfile::Off;
+    assert!(s
+        .settings(Role::Plant)
+        .realtime
+        .is_none_or(|c| c.fifo_priority.is_none()));
+    s.pipeline.rt_profile = RtProfile::On;
+    s.pipeline.mode = ClockMode::Lockstep;
+    assert!(s
+        .settings(Role::Plant)
+        .realtime
+        .is_none_or(|c| c.fifo_priority.is_none()));
+}
