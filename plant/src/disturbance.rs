@@ -203,24 +203,30 @@ impl Disturbance {
     }
 }
 
+/// Section 7.1's `d(t) = 2 sin(0.1π t) + 3 sin(0.2 sqrt(t + 1))`, for tests.
+#[cfg(test)]
+pub(crate) fn paper_7_1() -> Disturbance {
+    Disturbance::new(&[
+        DisturbanceTerm {
+            shape: DisturbanceShape::Sin,
+            amplitude: 2.0,
+            omega: 0.1 * std::f64::consts::PI,
+        },
+        DisturbanceTerm {
+            shape: DisturbanceShape::SinSqrt,
+            amplitude: 3.0,
+            omega: 0.2,
+        },
+    ])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn paper_7_1_disturbance() {
-        let d = Disturbance::new(&[
-            DisturbanceTerm {
-                shape: DisturbanceShape::Sin,
-                amplitude: 2.0,
-                omega: 0.1 * std::f64::consts::PI,
-            },
-            DisturbanceTerm {
-                shape: DisturbanceShape::SinSqrt,
-                amplitude: 3.0,
-                omega: 0.2,
-            },
-        ]);
+        let d = paper_7_1();
         let t = 3.0_f64;
         let expected =
             2.0 * (0.1 * std::f64::consts::PI * t).sin() + 3.0 * (0.2 * (t + 1.0).sqrt()).sin();

@@ -121,10 +121,7 @@ pub fn sensed(c: &ModalCoefficients, s: &ModalState) -> [f64; 2] {
 mod tests {
     use super::*;
     use crate::dynamics;
-    use crate::Disturbance;
-    use nbeam_shared::config::{
-        BeamModes, BeamOutput, BeamParameters, DisturbanceShape, DisturbanceTerm,
-    };
+    use nbeam_shared::config::{BeamModes, BeamOutput, BeamParameters};
     use nbeam_shared::Coefficients;
     use proptest::prelude::*;
 
@@ -144,21 +141,6 @@ mod tests {
         ModalCoefficients::new(&Coefficients::PAPER, &local_beam(), &spec)
     }
 
-    fn paper_disturbance() -> Disturbance {
-        Disturbance::new(&[
-            DisturbanceTerm {
-                shape: DisturbanceShape::Sin,
-                amplitude: 2.0,
-                omega: 0.1 * std::f64::consts::PI,
-            },
-            DisturbanceTerm {
-                shape: DisturbanceShape::SinSqrt,
-                amplitude: 3.0,
-                omega: 0.2,
-            },
-        ])
-    }
-
     proptest! {
         /// One mode is (47): the same bits as the paper's reduced beam.
         #[test]
@@ -167,7 +149,7 @@ mod tests {
             t in 0.0f64..10.0, substeps in 1u32..20,
         ) {
             let c = modes(1);
-            let dist = paper_disturbance();
+            let dist = crate::disturbance::paper_7_1();
             let mut d = vec![0.0; 1 + 2 * substeps as usize];
             dist.fill_period(t, 1e-3, substeps, &mut d);
             let reduced = dynamics::integrate_period(&Coefficients::PAPER, [x1, x2], 1e-3, substeps, u, &d);
