@@ -39,6 +39,8 @@ for tool in munged slurmctld slurmd srun sinfo; do
 done
 [ "$(id -u)" = 0 ] || { echo "cluster.sh: needs root (slurmd runs jobs as their user)" >&2; exit 3; }
 
+# Whatever fails from here on takes down what was started.
+trap 'down' ERR
 mkdir -p "$dir/state" "$dir/spool" "$dir/log"
 chmod 700 "$dir"
 dd if=/dev/urandom of="$dir/munge.key" bs=1024 count=1 status=none

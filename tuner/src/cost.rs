@@ -15,8 +15,9 @@
 //! `[tuning.constraints]`: `deadline_miss_penalty · misses` on any cost of a
 //! run, and, with more misses than `max_deadline_misses`, the constraint
 //! term `S · (1 + m / (1 + m))`, `m = ln((1 + misses) / (1 + max))`, as for
-//! `‖u_c‖∞` (both broken: both terms). A penalty large enough can reorder
-//! the classes above; it is the user's to weigh.
+//! `‖u_c‖∞` (both broken: the larger of the two terms, so that a run still
+//! costs less than a failure). A penalty large enough can reorder the
+//! classes above; it is the user's to weigh.
 //!
 //! A trial fails when it panics, when its stages cannot be built, when a
 //! pipeline process fails, or when its outputs are not finite: a NaN or
@@ -136,22 +137,22 @@ impl CostModel {
         }
     }
 
-    /// What a real-time trial's misses add to its cost, and whether they
-    /// broke `max_deadline_misses`.
-    fn timing_terms(&self, timing: Option<&TrialTiming>) -> (f64, bool) {
+    /// A real-time trial's miss penalty, and its constraint term (0 unless
+    /// it broke `max_deadline_misses`).
+    fn timing_terms(&self, timing: Option<&TrialTiming>) -> (f64, f64) {
         let Some(t) = timing else {
-            return (0.0, false);
+            return (0.0, 0.0);
         };
         let misses = t.deadline_misses as f64;
-        let mut extra = self.deadline_miss_penalty * misses;
-        let broken = self
-            .max_deadline_misses
-            .is_some_and(|max| t.deadline_misses > max);
-        if let (true, Some(max)) = (broken, self.max_deadline_misses) {
-            let m = ((1.0 + misses) / (1.0 + max as f64)).ln();
-            extra += self.scale() * (1.0 + m / (1.0 + m));
-        }
-        (extra, broken)
+        let penalty = self.deadline_miss_penalty * misses;
+        let term = match self.max_deadline_misses {
+            Some(max) if t.deadline_misses > max => {
+                let m = ((1.0 + misses) / (1.0 + max as f64)).ln();
+                self.scale() * (1.0 + m / (1.0 + m))
+            }
+            _ => 0.0,
+        };
+        (penalty, term)
     }
 
     /// `S = T + 1`, an upper limit of the cost of any unconstrained run.
@@ -207,13 +208,17 @@ impl CostModel {
             }
         };
         let uc_broken = self.uc_inf_max.is_some_and(|limit| r.uc_inf > limit);
-        if let (true, Some(limit)) = (uc_broken, self.uc_inf_max) {
-            let w = (r.uc_inf / limit).ln();
-            cost += self.scale() * (1.0 + w / (1.0 + w));
-        }
-        let (timing_cost, misses_broken) = self.timing_terms(r.timing.as_ref());
-        cost += timing_cost;
-        let constraint_broken = uc_broken || misses_broken;
+        let uc_term = match (uc_broken, self.uc_inf_max) {
+            (true, Some(limit)) => {
+                let w = (r.uc_inf / limit).ln();
+                self.scale() * (1.0 + w / (1.0 + w))
+            }
+            _ => 0.0,
+        };
+        let (penalty, misses_term) = self.timing_terms(r.timing.as_ref());
+        // One constraint term, the larger: both broken stays below a failure.
+        cost += uc_term.max(misses_term) + penalty;
+        let constraint_broken = uc_broken || misses_term > 0.0;
         Some(Evaluation {
             cost,
             status,
@@ -347,6 +352,22 @@ mod tests {
             .evaluate(&Trial::Ran(record(Some(1.5), 0.0, 50.0)))
             .expect("costed");
         assert_eq!((e.cost, e.constraint_broken), (1.5, false));
+        // Both constraints broken: one term, still below a failure.
+        let worst = CostModel {
+            uc_inf_max: Some(10.0),
+            ..model
+        };
+        let mut r = timed(1_000_000);
+        r.settling_time = None;
+        r.x1_final = 1e300;
+        r.uc_inf = 1e300;
+        let e = worst.evaluate(&Trial::Ran(r)).expect("costed");
+        assert!(
+            e.cost - 0.01 * 1e6 < worst.failure(),
+            "{} vs {}",
+            e.cost,
+            worst.failure()
+        );
         // More misses never cost less.
         let costs: Vec<f64> = [0, 3, 4, 10, 1000]
             .iter()

@@ -55,6 +55,10 @@ struct Cli {
     /// costed as failed.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(0..=100))]
     retries: u32,
+    /// Slurm: CPUs per trial step (a pipeline is four processes; give
+    /// real-time trials all the CPUs of a machine).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4096))]
+    cpus_per_trial: u32,
     /// Trials at once: threads for inproc (default: every core), pipelines
     /// for pipeline (default: 1; real-time trials at once share the cores
     /// and disturb each other's timing).
@@ -87,6 +91,9 @@ enum Hidden {
         dir: PathBuf,
         #[arg(long, value_enum)]
         clock: Clock,
+        /// The result file's name in DIR.
+        #[arg(long)]
+        result: String,
     },
 }
 
@@ -136,7 +143,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
     interrupt::install().context("installing the SIGINT/SIGTERM handler")?;
     let (dir, resumed) = match &cli.resume {
         None => (tuning_dir(&cli, &file)?, None),
-        Some(dir) => (dir.clone(), Some(resume_from(dir, &plan)?)),
+        Some(dir) => (dir.clone(), Some(resume_from(dir, &plan, mode.timed())?)),
     };
     let mut written = Written::create(&dir, &plan, output::Extra::of(&mode))?;
     let show = !cli.json && std::io::stderr().is_terminal();
@@ -202,6 +209,7 @@ fn trial_mode(cli: &Cli) -> TrialMode {
                 LauncherArg::Slurm => Launcher::Slurm {
                     exe: std::env::current_exe().unwrap_or_else(|_| PathBuf::from("tuner")),
                     retries: cli.retries,
+                    cpus: cli.cpus_per_trial,
                 },
             },
         },
@@ -234,15 +242,17 @@ fn prepare_trials(cli: &Cli) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The finished trials of the campaign in `dir`; its history moves aside
-/// to `history.before-resume.csv` (kept) and the campaign writes a whole
-/// new one, the resumed rows in their places.
-fn resume_from(dir: &Path, plan: &Plan) -> anyhow::Result<Resumed> {
-    let history = dir.join("history.csv");
-    let resumed = Resumed::load(&history, plan)?;
+/// The finished trials of the campaign in `dir`: those of its
+/// `history.csv` and of any `history.before-resume.csv` an earlier resume
+/// left, all of them saved first to `history.before-resume.csv`; the
+/// campaign then writes a whole new `history.csv`, the resumed rows in
+/// their places.
+fn resume_from(dir: &Path, plan: &Plan, timed: bool) -> anyhow::Result<Resumed> {
     let aside = dir.join("history.before-resume.csv");
-    std::fs::rename(&history, &aside)
-        .with_context(|| format!("moving {} to {}", history.display(), aside.display()))?;
+    let resumed = Resumed::load(&[aside.clone(), dir.join("history.csv")], plan, timed)?;
+    resumed
+        .save(&aside)
+        .with_context(|| format!("writing {}", aside.display()))?;
     Ok(resumed)
 }
 
@@ -366,12 +376,12 @@ fn main() -> ExitCode {
         // Pipeline trials start the roles as `<this executable> node <role>`,
         // so the roles are the same code as the tuner's own trials.
         Some(Hidden::Node(node)) => return node.run(),
-        Some(Hidden::Trial { dir, clock }) => {
+        Some(Hidden::Trial { dir, clock, result }) => {
             let clock = match clock {
                 Clock::Lockstep => ClockMode::Lockstep,
                 Clock::Realtime => ClockMode::Realtime,
             };
-            return match nbeam_tuner::slurm::run_step(dir, clock) {
+            return match nbeam_tuner::slurm::run_step(dir, clock, result) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("tuner trial {}: {e:#}", dir.display());

@@ -4,11 +4,11 @@
 //! it proposes the same candidates in the same order; a row is used only
 //! where the candidate's every value is the row's, bit for bit.
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::cost::{Evaluation, Status, TrialTiming};
-use crate::output::{history_header, TIMING_COLUMNS};
+use crate::output::{history_header_of, Extra, TIMING_COLUMNS};
 use crate::plan::Plan;
 
 /// Why a history cannot be resumed.
@@ -40,10 +40,11 @@ pub struct Done {
     pub attempts: u32,
 }
 
-/// The earlier campaign's rows by (generation, particle).
+/// The earlier campaign's rows by (generation, particle), with their text.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Resumed {
-    rows: HashMap<(u32, usize), Done>,
+    header: String,
+    rows: BTreeMap<(u32, usize), (Done, String)>,
 }
 
 impl Resumed {
@@ -57,40 +58,83 @@ impl Resumed {
 
     /// The row of particle `i` of generation `g`, if its values are `values`.
     pub fn get(&self, g: u32, i: usize, values: &[String]) -> Option<&Done> {
-        self.rows.get(&(g, i)).filter(|d| d.values == values)
+        self.rows
+            .get(&(g, i))
+            .map(|(d, _)| d)
+            .filter(|d| d.values == values)
     }
 
-    /// The rows of `path`, a `history.csv` of this plan.
-    pub fn load(path: &Path, plan: &Plan) -> Result<Resumed, ResumeError> {
+    /// The rows of every file of `paths` that exists (at least one must),
+    /// each a `history.csv` of this plan with the timing columns of
+    /// real-time trials when `timed`; later files add to earlier ones.
+    pub fn load(paths: &[PathBuf], plan: &Plan, timed: bool) -> Result<Resumed, ResumeError> {
         if plan.cases.robust().is_some() {
             return Err(ResumeError::Robust);
         }
-        let text = std::fs::read_to_string(path).map_err(|source| ResumeError::Read {
-            path: path.to_path_buf(),
-            source,
+        let mut all = Resumed::default();
+        let mut read_any = None;
+        for path in paths {
+            match std::fs::read_to_string(path) {
+                Ok(text) => {
+                    all.add(path, &text, plan, timed)?;
+                    read_any = Some(());
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+                Err(source) => {
+                    return Err(ResumeError::Read {
+                        path: path.clone(),
+                        source,
+                    })
+                }
+            }
+        }
+        read_any.ok_or_else(|| ResumeError::Read {
+            path: paths.first().cloned().unwrap_or_default(),
+            source: std::io::ErrorKind::NotFound.into(),
         })?;
-        let mut lines = text.lines();
-        let header = lines.next().unwrap_or_default();
-        let ours = history_header(plan);
-        let columns: Vec<&str> = header.split(',').collect();
-        if !(header == ours || header.starts_with(&format!("{ours},"))) {
+        Ok(all)
+    }
+
+    fn add(
+        &mut self,
+        path: &Path,
+        text: &str,
+        plan: &Plan,
+        timed: bool,
+    ) -> Result<(), ResumeError> {
+        let mut lines: Vec<&str> = text.lines().collect();
+        if !text.ends_with('\n') {
+            // The last line was cut short by whatever stopped the campaign.
+            lines.pop();
+        }
+        let header = lines.first().copied().unwrap_or_default();
+        let strip = |h: &str| h.strip_suffix(",attempts").unwrap_or(h).to_string();
+        let ours = history_header_of(
+            plan,
+            Extra {
+                timing: timed,
+                attempts: false,
+            },
+        );
+        if strip(header) != ours {
             return Err(ResumeError::Header {
                 path: path.to_path_buf(),
                 found: header.to_string(),
             });
         }
+        self.header = header.to_string();
+        let columns: Vec<&str> = header.split(',').collect();
         let dims = plan.space.names().len();
-        let mut rows = HashMap::new();
-        for (n, line) in lines.enumerate() {
+        for (n, line) in lines.iter().enumerate().skip(1) {
             let row_error = |what: String| ResumeError::Row {
                 path: path.to_path_buf(),
-                line: n + 2,
+                line: n + 1,
                 what,
             };
             let fields: Vec<&str> = line.split(',').collect();
             if fields.len() != columns.len() {
                 return Err(row_error(format!(
-                    "{} fields where the header has {} (a line cut short by the interruption?)",
+                    "{} fields where the header has {}",
                     fields.len(),
                     columns.len()
                 )));
@@ -102,9 +146,23 @@ impl Resumed {
                 .parse::<usize>()
                 .map_err(|e| row_error(format!("particle {:?}: {e}", fields[1])))?;
             let done = parse_row(&columns, &fields, dims).map_err(row_error)?;
-            rows.insert((g, i), done);
+            self.rows.insert((g, i), (done, line.to_string()));
         }
-        Ok(Resumed { rows })
+        Ok(())
+    }
+
+    /// Every row known, as a history file at `path` (written whole, then
+    /// renamed), so that nothing finished is lost however often a resumed
+    /// campaign is stopped again.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        let mut text = format!("{}\n", self.header);
+        for (_, line) in self.rows.values() {
+            text.push_str(line);
+            text.push('\n');
+        }
+        let tmp = path.with_extension("csv.part");
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, path)
     }
 }
 

@@ -1,7 +1,7 @@
 //! Pipeline trials as Slurm job steps: the tuner runs inside an allocation
 //! (`salloc`/`sbatch`) and starts each trial as `srun --exclusive -N1 -n1
 //! <exe> trial DIR`. The trial's scenario goes in as `DIR/scenario.toml` and
-//! its outcome comes back as `DIR/result.toml`, through the run directory,
+//! its outcome comes back as `DIR/result-<attempt>.toml`, through the run directory,
 //! which a cluster shares between its nodes. TOML, because it holds NaN and
 //! infinities and its floats parse back to the same bits, so a lockstep
 //! trial costs through Slurm exactly what it costs here.
@@ -9,6 +9,7 @@
 use std::fs::File;
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::{Deserialize, Serialize};
 
@@ -20,8 +21,6 @@ use crate::trial;
 
 /// The trial's scenario, written by the tuner.
 pub const SCENARIO_FILE: &str = "scenario.toml";
-/// The trial's outcome, written by the step.
-pub const RESULT_FILE: &str = "result.toml";
 /// srun's and the step's output, kept with a failed trial.
 pub const LOG_FILE: &str = "step.log";
 
@@ -30,12 +29,26 @@ struct StepResult {
     trial: Trial,
 }
 
+/// How a trial's steps are started.
+#[derive(Clone, Copy, Debug)]
+pub struct StepSpec<'a> {
+    /// The tuner executable, whose `trial` subcommand the step runs.
+    pub exe: &'a Path,
+    /// Steps run again after a failed one.
+    pub retries: u32,
+    /// CPUs per step (`srun -c`).
+    pub cpus: u32,
+    /// The tuner's own stop request: a step interrupted then is not retried.
+    pub stop: Option<&'a AtomicBool>,
+}
+
 /// Run `scenario` as a Slurm step in `dir`, again after a step that fails
-/// (srun or the step exits with an error, or leaves no result), up to
-/// `retries` more times; the trial and how many steps it took.
+/// (srun or the step exits with an error, leaves no result, or was
+/// interrupted without the tuner asking), up to `retries` more times; the
+/// trial and how many steps it took. Each attempt has its own result
+/// file, so a step orphaned by a failed srun cannot answer for a later one.
 pub fn step_trial(
-    exe: &Path,
-    retries: u32,
+    spec: StepSpec<'_>,
     scenario: &Scenario,
     dir: &Path,
     clock: ClockMode,
@@ -52,29 +65,35 @@ pub fn step_trial(
             0,
         );
     }
+    let stopping = || spec.stop.is_some_and(|s| s.load(Ordering::SeqCst));
     let mut why = String::new();
-    for attempt in 1..=retries + 1 {
-        let _ = std::fs::remove_file(dir.join(RESULT_FILE));
-        match step(exe, dir, clock).and_then(|()| read_result(dir)) {
+    for attempt in 1..=spec.retries + 1 {
+        let result = format!("result-{attempt}.toml");
+        match step(spec, dir, clock, &result).and_then(|()| read_result(dir, &result)) {
+            Ok(Trial::Interrupted) if !stopping() => {
+                why =
+                    "the step was interrupted (scancel, preemption or a drained node)".to_string();
+            }
             Ok(trial) => {
                 if matches!(trial, Trial::Ran(_)) && !keep {
                     let _ = std::fs::remove_dir_all(dir);
                 }
                 return (trial, attempt);
             }
+            Err(_) if stopping() => return (Trial::Interrupted, attempt),
             Err(e) => why = e,
         }
     }
     let trial = Trial::Failed(format!(
         "its Slurm step failed {} times; the last: {why}; see {}",
-        retries + 1,
+        spec.retries + 1,
         dir.join(LOG_FILE).display()
     ));
-    (trial, retries + 1)
+    (trial, spec.retries + 1)
 }
 
 /// One `srun` of the trial, its output appended to the trial's log.
-fn step(exe: &Path, dir: &Path, clock: ClockMode) -> Result<(), String> {
+fn step(spec: StepSpec<'_>, dir: &Path, clock: ClockMode, result: &str) -> Result<(), String> {
     let log = File::options()
         .create(true)
         .append(true)
@@ -83,11 +102,12 @@ fn step(exe: &Path, dir: &Path, clock: ClockMode) -> Result<(), String> {
     let err = log.try_clone().map_err(|e| e.to_string())?;
     let status = Command::new("srun")
         .args(["--exclusive", "-N1", "-n1", "--kill-on-bad-exit=1"])
+        .arg(format!("--cpus-per-task={}", spec.cpus))
         .args(["--job-name", "nbeam-trial"])
-        .arg(exe)
+        .arg(spec.exe)
         .arg("trial")
         .arg(dir)
-        .args(["--clock", clock.as_str()])
+        .args(["--clock", clock.as_str(), "--result", result])
         .stdin(Stdio::null())
         .stdout(log)
         .stderr(err)
@@ -100,8 +120,8 @@ fn step(exe: &Path, dir: &Path, clock: ClockMode) -> Result<(), String> {
     }
 }
 
-fn read_result(dir: &Path) -> Result<Trial, String> {
-    let path = dir.join(RESULT_FILE);
+fn read_result(dir: &Path, name: &str) -> Result<Trial, String> {
+    let path = dir.join(name);
     let text = std::fs::read_to_string(&path)
         .map_err(|e| format!("the step left no {}: {e}", path.display()))?;
     toml::from_str::<StepResult>(&text)
@@ -109,17 +129,18 @@ fn read_result(dir: &Path) -> Result<Trial, String> {
         .map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// The step itself (`tuner trial DIR`): the trial of `DIR/scenario.toml`
-/// as a pipeline under `DIR`, its outcome written to `DIR/result.toml`.
-pub fn run_step(dir: &Path, clock: ClockMode) -> anyhow::Result<()> {
+/// The step itself (`tuner trial DIR --result NAME`): the trial of
+/// `DIR/scenario.toml` as a pipeline under `DIR`, its outcome written to
+/// `DIR/NAME`.
+pub fn run_step(dir: &Path, clock: ClockMode, result: &str) -> anyhow::Result<()> {
     use anyhow::Context;
     let scenario = Scenario::load(&dir.join(SCENARIO_FILE))?;
     let (trial, _) = trial::pipeline_trial(&scenario, dir, clock);
     let text = toml::to_string(&StepResult { trial }).context("serialising the trial's result")?;
-    let tmp = dir.join(format!("{RESULT_FILE}.part"));
+    let tmp = dir.join(format!("{result}.part"));
     std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, dir.join(RESULT_FILE))
-        .with_context(|| format!("writing {}", dir.join(RESULT_FILE).display()))
+    std::fs::rename(&tmp, dir.join(result))
+        .with_context(|| format!("writing {}", dir.join(result).display()))
 }
 
 #[cfg(test)]

@@ -413,7 +413,7 @@ fn a_resumed_campaign_runs_only_what_was_left_and_ends_as_if_never_stopped() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_ne!(o.status.code(), Some(0));
     assert!(
-        err.contains("history.csv") && err.contains("not this campaign's"),
+        err.contains("history") && err.contains("not this campaign's"),
         "{err}"
     );
 }

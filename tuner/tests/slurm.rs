@@ -29,12 +29,6 @@ impl Cluster {
     }
 }
 
-impl Drop for Cluster {
-    fn drop(&mut self) {
-        let _ = Command::new(CLUSTER).arg("down").arg(&self.dir).status();
-    }
-}
-
 fn cluster() -> &'static Cluster {
     static CLUSTER_UP: OnceLock<Cluster> = OnceLock::new();
     CLUSTER_UP.get_or_init(|| {
@@ -50,21 +44,25 @@ fn cluster() -> &'static Cluster {
             "a single-node Slurm cluster is needed (root, apt-get install slurm-wlm munge): {}",
             String::from_utf8_lossy(&out.stderr)
         );
+        // Statics are not dropped: take the cluster down when the test
+        // binary exits, however its tests ended.
+        let _ = CLUSTER_DIR.set(dir.clone());
+        // SAFETY: registers a plain extern "C" function with no arguments.
+        unsafe { libc::atexit(cluster_down) };
         Cluster { dir }
     })
 }
 
-/// Statics are not dropped: stop the cluster when the last test ends.
-fn with_cluster(test: impl FnOnce(&Cluster)) {
-    static USERS: std::sync::Mutex<u32> = std::sync::Mutex::new(0);
-    const TESTS: u32 = 2;
-    let c = cluster();
-    test(c);
-    let mut done = USERS.lock().unwrap_or_else(|e| e.into_inner());
-    *done += 1;
-    if *done == TESTS {
-        let _ = Command::new(CLUSTER).arg("down").arg(&c.dir).status();
+static CLUSTER_DIR: OnceLock<PathBuf> = OnceLock::new();
+
+extern "C" fn cluster_down() {
+    if let Some(dir) = CLUSTER_DIR.get() {
+        let _ = Command::new(CLUSTER).arg("down").arg(dir).status();
     }
+}
+
+fn with_cluster(test: impl FnOnce(&Cluster)) {
+    test(cluster());
 }
 
 /// A tuning file of 7.1 with `duration` and a small swarm, in `scratch`.
@@ -180,7 +178,8 @@ fn a_killed_step_is_run_again_and_the_campaign_completes() {
             .expect("tuner starts");
         // The step of generation 0's first trial: the tuner process slurmd
         // started (not srun, whose command line names it too).
-        let step = wait_for_step("g0000-p0000", Duration::from_secs(60));
+        let mine = out.to_str().expect("utf-8").to_string();
+        let step = wait_for_step(&mine, "g0000-p0000", Duration::from_secs(60));
         std::thread::sleep(Duration::from_millis(300));
         let killed = Command::new("kill")
             .args(["-9", &step.to_string()])
@@ -215,8 +214,9 @@ fn a_killed_step_is_run_again_and_the_campaign_completes() {
     });
 }
 
-/// The pid of the running step whose trial directory names `label`.
-fn wait_for_step(label: &str, within: Duration) -> u32 {
+/// The pid of the running step under `out` whose trial directory names
+/// `label` (not another test's, which runs at the same time).
+fn wait_for_step(out: &str, label: &str, within: Duration) -> u32 {
     let start = Instant::now();
     loop {
         for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
@@ -232,7 +232,9 @@ fn wait_for_step(label: &str, within: Duration) -> u32 {
                 .collect();
             let is_step = args.first().is_some_and(|a| a.ends_with("/tuner"))
                 && args.get(1).is_some_and(|a| a == "trial")
-                && args.get(2).is_some_and(|a| a.ends_with(label));
+                && args
+                    .get(2)
+                    .is_some_and(|a| a.starts_with(out) && a.ends_with(label));
             if is_step {
                 return pid;
             }

@@ -2,7 +2,7 @@
 //! see [`trial::inproc_trials`]), or as whole pipelines a few at a time.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use nbeam_shared::config::ClockMode;
@@ -31,7 +31,7 @@ pub(super) fn run_batch(options: &Options<'_>, labels: &[String], scenarios: &[S
             clock,
             launcher,
         } => run_pipelines(
-            (*jobs, *clock, launcher),
+            (*jobs, *clock, launcher, options.stop),
             &options.dir.join("trials"),
             options.keep_trials,
             labels,
@@ -42,7 +42,7 @@ pub(super) fn run_batch(options: &Options<'_>, labels: &[String], scenarios: &[S
 
 /// `jobs` threads, each running the next pipeline trial not yet started.
 fn run_pipelines(
-    (jobs, clock, launcher): (usize, ClockMode, &Launcher),
+    (jobs, clock, launcher, stop): (usize, ClockMode, &Launcher, Option<&AtomicBool>),
     trials_dir: &Path,
     keep: bool,
     labels: &[String],
@@ -58,8 +58,14 @@ fn run_pipelines(
                     let dir = trials_dir.join(&labels[i]);
                     let done = match launcher {
                         Launcher::Local => (pipeline_trial(&scenarios[i], &dir, clock, keep), 1),
-                        Launcher::Slurm { exe, retries } => {
-                            slurm::step_trial(exe, *retries, &scenarios[i], &dir, clock, keep)
+                        Launcher::Slurm { exe, retries, cpus } => {
+                            let spec = slurm::StepSpec {
+                                exe,
+                                retries: *retries,
+                                cpus: *cpus,
+                                stop,
+                            };
+                            slurm::step_trial(spec, &scenarios[i], &dir, clock, keep)
                         }
                     };
                     *results[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(done);

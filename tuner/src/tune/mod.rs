@@ -43,7 +43,11 @@ pub enum Launcher {
     /// A Slurm job step each (`srun --exclusive -N1 -n1 <exe> trial DIR`),
     /// its input and result in the trial's directory; a step that fails is
     /// run again up to `retries` times.
-    Slurm { exe: PathBuf, retries: u32 },
+    Slurm {
+        exe: PathBuf,
+        retries: u32,
+        cpus: u32,
+    },
 }
 
 impl Launcher {
