@@ -18,11 +18,13 @@ use serde_json::{json, Value};
 use nbeam_benches::output::{create_parent, default_out, write_results};
 use nbeam_benches::{cell, machine};
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::config::{ClockMode, ProcessConfig, WaitStrategy, DEFAULT_PREWAKE_US};
+use nbeam_shared::config::{
+    profile_priority, ClockMode, ProcessConfig, RtProfile, WaitStrategy, DEFAULT_PREWAKE_US,
+};
 use nbeam_shared::node::{ns_histogram, Percentiles};
 use nbeam_shared::rt;
 use nbeam_shared::wait::WaitPolicy;
-use nbeam_shared::Scenario;
+use nbeam_shared::{Role, Scenario};
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
@@ -65,6 +67,11 @@ struct Args {
     /// loop processes (0: idle vCPUs poll instead of halting; needs root).
     #[arg(long)]
     cpu_dma_latency_us: Option<u32>,
+    /// The pipeline's real-time profile (SCHED_FIFO, the wake-up latency
+    /// request, locked memory) for the loop processes and the floor thread
+    /// alike; `auto` (the pipeline's default) is on as root.
+    #[arg(long, value_enum, default_value_t = ProfileArg::Auto)]
+    rt_profile: ProfileArg,
     /// Leave out the machine's floor: a bare thread of this process sleeping
     /// to the same schedule, with nothing else running, before each rate.
     #[arg(long)]
@@ -155,6 +162,7 @@ fn scenario_at(
     s.timing.ts = 1.0 / rate;
     s.timing.duration = args.duration;
     s.pipeline.mode = ClockMode::Realtime;
+    s.pipeline.rt_profile = args.rt_profile.profile();
     let cfg = |wait| ProcessConfig {
         wait: Some(wait),
         timer_slack_ns: Some(args.timer_slack_ns),
@@ -199,6 +207,8 @@ fn pipeline_row(
         "rate_hz": rate,
         "wait": name,
         "fifo_priority": args.fifo_priority,
+        "rt_profile": args.rt_profile.profile().as_str(),
+        "rt_profile_on": args.rt_profile.profile().enabled(),
         "prewake_us": args.prewake_us,
         "spin_us": args.spin_us,
         "duration_s": args.duration,
@@ -265,11 +275,18 @@ fn floor(args: &Args, rate: f64) -> anyhow::Result<Floor> {
     let ts_ns = (1e9 / rate).round() as u64;
     let prewake_ns = (args.prewake_us.unwrap_or(DEFAULT_PREWAKE_US) * 1e3) as u64;
     let steps = (args.duration * rate).round() as u64;
-    let cfg = ProcessConfig {
+    let mut cfg = ProcessConfig {
         timer_slack_ns: Some(args.timer_slack_ns),
         cpu_dma_latency_us: args.cpu_dma_latency_us,
+        fifo_priority: args.fifo_priority,
         ..ProcessConfig::default()
     };
+    if args.rt_profile.profile().enabled() {
+        // The plant's settings under the profile, which its loop would get.
+        cfg.fifo_priority = cfg.fifo_priority.or(profile_priority(Role::Plant));
+        cfg.cpu_dma_latency_us = cfg.cpu_dma_latency_us.or(Some(0));
+        cfg.mlockall = true;
+    }
     let policy = WaitPolicy {
         strategy: WaitStrategy::Hybrid,
         prewake_ns,
@@ -308,6 +325,24 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("loop_bench: {e:#}");
             ExitCode::FAILURE
+        }
+    }
+}
+
+/// `--rt-profile` on the command line.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ProfileArg {
+    Auto,
+    On,
+    Off,
+}
+
+impl ProfileArg {
+    fn profile(self) -> RtProfile {
+        match self {
+            ProfileArg::Auto => RtProfile::Auto,
+            ProfileArg::On => RtProfile::On,
+            ProfileArg::Off => RtProfile::Off,
         }
     }
 }

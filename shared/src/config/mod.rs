@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 pub use deployment::*;
 pub use error::{ConfigError, Problem};
 pub use science::*;
-pub use settings::{default_wait, RestartRule, RoleSettings};
+pub use settings::{default_wait, profile_priority, RestartRule, RoleSettings};
 pub use validate::Validator;
 
 /// A scenario as written in a TOML file.
