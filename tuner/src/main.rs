@@ -115,6 +115,15 @@ enum Clock {
     Realtime,
 }
 
+impl From<Clock> for ClockMode {
+    fn from(c: Clock) -> ClockMode {
+        match c {
+            Clock::Lockstep => ClockMode::Lockstep,
+            Clock::Realtime => ClockMode::Realtime,
+        }
+    }
+}
+
 fn load(cli: &Cli) -> Result<TuningFile, LoadError> {
     let mut file = match &cli.config {
         Some(path) => TuningFile::load(path)?,
@@ -195,10 +204,7 @@ fn run(cli: Cli) -> anyhow::Result<Exit> {
 }
 
 fn trial_mode(cli: &Cli) -> TrialMode {
-    let clock = match cli.clock {
-        Clock::Lockstep => ClockMode::Lockstep,
-        Clock::Realtime => ClockMode::Realtime,
-    };
+    let clock = ClockMode::from(cli.clock);
     match cli.mode {
         Mode::Inproc => TrialMode::Inproc,
         Mode::Pipeline => TrialMode::Pipeline {
@@ -377,11 +383,7 @@ fn main() -> ExitCode {
         // so the roles are the same code as the tuner's own trials.
         Some(Hidden::Node(node)) => return node.run(),
         Some(Hidden::Trial { dir, clock, result }) => {
-            let clock = match clock {
-                Clock::Lockstep => ClockMode::Lockstep,
-                Clock::Realtime => ClockMode::Realtime,
-            };
-            return match nbeam_tuner::slurm::run_step(dir, clock, result) {
+            return match nbeam_tuner::slurm::run_step(dir, ClockMode::from(*clock), result) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
                     eprintln!("tuner trial {}: {e:#}", dir.display());

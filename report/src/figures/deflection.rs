@@ -67,7 +67,7 @@ pub fn plot_modal_deflection(
 ) -> Result<(), ReportError> {
     let w = |k: usize, x: f64| {
         (0..modes.min(8))
-            .map(|n| q[k][n] * ((n + 1) as f64 * std::f64::consts::PI * x).sin())
+            .map(|n| q[k][n] * nbeam_shared::galerkin::sin_pi((n + 1) as f64 * x))
             .sum::<f64>()
     };
     let largest = |from: usize| {
