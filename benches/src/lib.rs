@@ -1,9 +1,14 @@
 //! Benchmarks of the project: criterion micro benchmarks in `benches/`, and
-//! two binaries that run between real processes: `loop_bench` (the whole
-//! pipeline at several rates and wait strategies) and `transport_bench` (a
-//! three-hop chain over iceoryx2 and over Unix datagram sockets).
+//! binaries that run between real processes: `loop_bench` (the whole
+//! pipeline at several rates and wait strategies), `transport_bench` (a
+//! three-hop chain over iceoryx2 and over Unix datagram sockets) and
+//! `peer_bench` (the same loop on this pipeline, bare iceoryx2, dora-rs,
+//! Zenoh and Unix sockets, beside the machine's floor).
 
+pub mod breakdown;
+pub mod floor;
 pub mod output;
+pub mod peer;
 pub mod wire;
 
 use serde_json::{json, Value};

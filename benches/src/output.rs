@@ -24,7 +24,8 @@ fn target_dir(cargo_target_dir: Option<OsString>) -> PathBuf {
     }
 }
 
-fn workspace_dir() -> &'static Path {
+/// The main workspace's directory.
+pub fn workspace_dir() -> &'static Path {
     let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
     crate_dir.parent().unwrap_or(crate_dir)
 }

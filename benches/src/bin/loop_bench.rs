@@ -15,14 +15,12 @@ use anyhow::Context;
 use clap::Parser;
 use serde_json::{json, Value};
 
+use nbeam_benches::floor::{self, Floor};
 use nbeam_benches::output::{create_parent, default_out, write_results};
 use nbeam_benches::{cell, machine};
-use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::config::{
     profile_priority, ClockMode, ProcessConfig, RtProfile, WaitStrategy, DEFAULT_PREWAKE_US,
 };
-use nbeam_shared::node::{ns_histogram, Percentiles};
-use nbeam_shared::rt;
 use nbeam_shared::wait::WaitPolicy;
 use nbeam_shared::{Role, Scenario};
 use nbeam_supervisor::pipeline::{self, RunOptions};
@@ -125,7 +123,9 @@ fn print_header() {
 
 /// Measure the machine's floor at `rate`, print its row and return it.
 fn floor_row(args: &Args, rate: f64) -> anyhow::Result<Value> {
-    let Floor { lateness, misses } = floor(args, rate)?;
+    let Floor {
+        lateness, misses, ..
+    } = floor(args, rate)?;
     let late = json!(lateness);
     print_row([
         &rate.to_string(),
@@ -260,13 +260,6 @@ fn run(args: &Args) -> anyhow::Result<()> {
     write_results(&args.out, &result)
 }
 
-/// The machine's own floor at `rate`.
-struct Floor {
-    lateness: Percentiles,
-    /// Ticks later than one period: what would be a miss in the loop.
-    misses: u64,
-}
-
 /// One thread sleeps to the plant's schedule the way a hybrid plant does
 /// (absolute sleep to `prewake` before the tick, then polls the clock), with
 /// the same timer slack and wake-up latency request, and nothing else
@@ -292,27 +285,7 @@ fn floor(args: &Args, rate: f64) -> anyhow::Result<Floor> {
         prewake_ns,
         spin_ns: 0,
     };
-    let worker = std::thread::spawn(move || {
-        // Timer slack is per thread: this one sets its own.
-        let _ = rt::apply(Some(&cfg));
-        let mut lateness = ns_histogram();
-        let mut misses = 0;
-        let t0 = monotonic_ns() + 2_000_000;
-        for k in 0..steps {
-            let scheduled = t0 + k * ts_ns;
-            policy.start_tick(scheduled);
-            let late = monotonic_ns() - scheduled;
-            lateness.saturating_record(late);
-            misses += u64::from(late > ts_ns);
-        }
-        Floor {
-            lateness: Percentiles::of(&lateness),
-            misses,
-        }
-    });
-    worker
-        .join()
-        .map_err(|_| anyhow::anyhow!("the floor measurement's thread panicked"))
+    floor::measure(ts_ns, steps, policy, Some(cfg))
 }
 
 fn main() -> ExitCode {

@@ -1,0 +1,147 @@
+//! The loop's stages as dora-rs nodes: three Rust nodes in one dataflow,
+//! started with `dora run` as dora's users start one. Each sends its
+//! sample's bytes with `send_output_bytes`; small messages take dora's
+//! direct node-to-node path (Zenoh) below its zero-copy threshold.
+
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::Context;
+use dora_node_api::dora_core::config::DataId;
+use dora_node_api::{DoraNode, Event, EventStream, MetadataParameters};
+
+use nbeam_loop_kernel::{
+    decode, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink, ProcessResult,
+    StageLink,
+};
+use nbeam_peers::NodeArgs;
+use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::samples::{Command, Described, Estimate, Measurement};
+use nbeam_shared::Role;
+
+/// A node's one output and its event stream.
+struct Link {
+    node: DoraNode,
+    events: EventStream,
+    output: DataId,
+    rejected: u64,
+}
+
+impl Link {
+    fn open(output: &str) -> anyhow::Result<Link> {
+        let (node, events) =
+            DoraNode::init_from_env().map_err(|e| anyhow::anyhow!("dora node init: {e}"))?;
+        Ok(Link {
+            node,
+            events,
+            output: DataId::from(output.to_string()),
+            rejected: 0,
+        })
+    }
+
+    fn put<T: Described>(&mut self, value: &T) -> anyhow::Result<()> {
+        let bytes = value.as_bytes();
+        self.node
+            .send_output_bytes(self.output.clone(), MetadataParameters::default(), bytes.len(), bytes)
+            .map_err(|e| anyhow::anyhow!("sending {}: {e}", self.output))
+    }
+
+    /// What an event holds: `Some(Some(v))` a sample, `Some(None)` nothing
+    /// for this loop, `None` the end of the stream.
+    fn take<T: Described>(&mut self, event: Event) -> Option<Option<T>> {
+        match event {
+            Event::Input { data, .. } => {
+                let value = <&[u8]>::try_from(&data).ok().and_then(decode::<T>);
+                self.rejected += u64::from(value.is_none());
+                Some(value)
+            }
+            Event::Stop(_) | Event::InputClosed { .. } => None,
+            _ => Some(None),
+        }
+    }
+}
+
+impl PlantLink for Link {
+    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
+        self.put(m)
+    }
+
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+        loop {
+            let left = deadline_ns.saturating_sub(monotonic_ns());
+            if left == 0 {
+                return Ok(None);
+            }
+            // A timeout comes back as an `Event::Error`, which `take` skips.
+            let Some(event) = self.events.recv_timeout(Duration::from_nanos(left)) else {
+                anyhow::bail!("the dataflow closed the plant's event stream");
+            };
+            match self.take(event) {
+                Some(Some(c)) => return Ok(Some(c)),
+                Some(None) => continue,
+                None => anyhow::bail!("the controller's output closed before the end of the run"),
+            }
+        }
+    }
+
+    fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+impl<I: Described, O: Described> StageLink<I, O> for Link {
+    fn recv(&mut self) -> anyhow::Result<Option<I>> {
+        loop {
+            let Some(event) = self.events.recv() else {
+                return Ok(None);
+            };
+            match self.take(event) {
+                Some(Some(v)) => return Ok(Some(v)),
+                Some(None) => continue,
+                None => return Ok(None),
+            }
+        }
+    }
+
+    fn send(&mut self, out: &O) -> anyhow::Result<()> {
+        self.put(out)
+    }
+
+    fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
+    let (scenario, rt) = args.prepare()?;
+    match args.role {
+        Role::Plant => run_plant(&mut Link::open("measurement")?, &scenario, &rt),
+        Role::Estimator => {
+            let mut stage = EstimatorStage::new(&scenario)?;
+            run_stage::<Measurement, Estimate>(&mut Link::open("estimate")?, args.role, &rt, |m| {
+                stage.handle(m, monotonic_ns())
+            })
+        }
+        Role::Controller => {
+            let mut stage = ControllerStage::new(&scenario)?;
+            run_stage::<Estimate, Command>(&mut Link::open("command")?, args.role, &rt, |e| {
+                stage.handle(e, monotonic_ns())
+            })
+        }
+        Role::Logger => anyhow::bail!("the peer loop has no logger"),
+    }
+    .context("dora node")
+}
+
+fn main() -> ExitCode {
+    match NodeArgs::parse() {
+        Ok(args) => {
+            let result = run(&args);
+            args.finish(result)
+        }
+        Err(e) => {
+            eprintln!("peer-dora: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! The loop's stages as Zenoh peers over TCP on loopback, each publishing
+//! its output on a key the next subscribes to.
+//!
+//! Configured as Zenoh's documentation recommends for low latency: the
+//! low-latency unicast transport (which needs QoS off), express publishers
+//! (no batching) with blocking congestion control, and explicit endpoints
+//! with scouting off, so no discovery runs beside the loop. Payloads of 64
+//! and 56 bytes are far below the size at which Zenoh's shared memory
+//! pays, so the loop uses its network transport.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use zenoh::handlers::FifoChannelHandler;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Sample;
+use zenoh::{Config, Session, Wait};
+
+use nbeam_loop_kernel::{
+    decode, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink, ProcessResult,
+    StageLink,
+};
+use nbeam_peers::NodeArgs;
+use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::samples::{Command, Described, Estimate, Measurement};
+use nbeam_shared::Role;
+
+const MEASUREMENT: &str = "nbeam/peer/measurement";
+const ESTIMATE: &str = "nbeam/peer/estimate";
+const COMMAND: &str = "nbeam/peer/command";
+
+fn config(args: &NodeArgs) -> anyhow::Result<Config> {
+    let mut c = Config::default();
+    let set = |c: &mut Config, key: &str, value: String| {
+        c.insert_json5(key, &value)
+            .map_err(|e| anyhow::anyhow!("zenoh config {key} = {value}: {e}"))
+    };
+    set(&mut c, "mode", "\"peer\"".into())?;
+    set(&mut c, "scouting/multicast/enabled", "false".into())?;
+    set(&mut c, "transport/unicast/lowlatency", "true".into())?;
+    set(&mut c, "transport/unicast/qos/enabled", "false".into())?;
+    let list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("\"{e}\"")).collect::<Vec<_>>().join(","));
+    set(&mut c, "listen/endpoints", list(args.listen.as_slice()))?;
+    set(&mut c, "connect/endpoints", list(&args.connect))?;
+    Ok(c)
+}
+
+/// One input key and one output key of a session.
+struct Link {
+    _session: Session,
+    publisher: Publisher<'static>,
+    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    rejected: u64,
+}
+
+impl Link {
+    fn open(args: &NodeArgs, input: &'static str, output: &'static str) -> anyhow::Result<Link> {
+        let session = zenoh::open(config(args)?)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("opening a zenoh session: {e}"))?;
+        let publisher = session
+            .declare_publisher(output)
+            .express(true)
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("publisher on {output}: {e}"))?;
+        let subscriber = session
+            .declare_subscriber(input)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("subscriber on {input}: {e}"))?;
+        Ok(Link {
+            _session: session,
+            publisher,
+            subscriber,
+            rejected: 0,
+        })
+    }
+
+    fn put<T: Described>(&self, value: &T) -> anyhow::Result<()> {
+        self.publisher
+            .put(value.as_bytes())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("put on {}: {e}", self.publisher.key_expr()))
+    }
+
+    /// A sample of `T`, or `None` (counted) for bytes that are not one.
+    fn take<T: Described>(&mut self, sample: Sample) -> Option<T> {
+        let value = decode::<T>(&sample.payload().to_bytes());
+        self.rejected += u64::from(value.is_none());
+        value
+    }
+}
+
+impl PlantLink for Link {
+    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
+        self.put(m)
+    }
+
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+        loop {
+            let left = Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()));
+            let got = self
+                .subscriber
+                .recv_deadline(Instant::now() + left)
+                .map_err(|e| anyhow::anyhow!("receiving on {COMMAND}: {e}"))?;
+            let Some(sample) = got else { return Ok(None) };
+            if let Some(c) = self.take(sample) {
+                return Ok(Some(c));
+            }
+        }
+    }
+
+    fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+impl<I: Described, O: Described> StageLink<I, O> for Link {
+    fn recv(&mut self) -> anyhow::Result<Option<I>> {
+        loop {
+            let Ok(sample) = self.subscriber.recv() else {
+                return Ok(None);
+            };
+            if let Some(v) = self.take(sample) {
+                return Ok(Some(v));
+            }
+        }
+    }
+
+    fn send(&mut self, out: &O) -> anyhow::Result<()> {
+        self.put(out)
+    }
+
+    fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
+    let (scenario, rt) = args.prepare()?;
+    match args.role {
+        Role::Plant => run_plant(&mut Link::open(args, COMMAND, MEASUREMENT)?, &scenario, &rt),
+        Role::Estimator => {
+            let mut stage = EstimatorStage::new(&scenario)?;
+            let mut link = Link::open(args, MEASUREMENT, ESTIMATE)?;
+            run_stage::<Measurement, Estimate>(&mut link, args.role, &rt, |m| {
+                stage.handle(m, monotonic_ns())
+            })
+        }
+        Role::Controller => {
+            let mut stage = ControllerStage::new(&scenario)?;
+            let mut link = Link::open(args, ESTIMATE, COMMAND)?;
+            run_stage::<Estimate, Command>(&mut link, args.role, &rt, |e| {
+                stage.handle(e, monotonic_ns())
+            })
+        }
+        Role::Logger => anyhow::bail!("the peer loop has no logger"),
+    }
+    .context("zenoh peer")
+}
+
+fn main() -> ExitCode {
+    match NodeArgs::parse() {
+        Ok(args) => {
+            let result = run(&args);
+            args.finish(result)
+        }
+        Err(e) => {
+            eprintln!("peer-zenoh: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

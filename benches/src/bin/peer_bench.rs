@@ -1,0 +1,613 @@
+//! The same control loop on this project's pipeline and on its peers, in
+//! one run: loop latency, tick lateness, deadline misses and CPU per
+//! system and rate, with the ratios of ours to each.
+//!
+//! `peer_bench [--rates 1000,10000] [--duration 10] [--rounds 1]
+//!  [--systems nbeam,iceoryx2,dora,zenoh,uds,floor] [--rt-profile auto|on|off]
+//!  [--hogs N] [--json PATH]`
+//!
+//! Rows run interleaved (every system at a rate, then the next round), so
+//! the host's noise falls on all of them. Every system but `nbeam` runs the
+//! loop kernel (`nbeam-loop-kernel`): the same plant clock, the same step
+//! functions, the same role settings; `nbeam` is the real pipeline with its
+//! supervisor and logger. The dora and Zenoh nodes build in their own
+//! workspace (`benches/peers`), which this command builds when it needs them;
+//! dora's CLI comes from PyPI into `benches/peers/target/venv`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command as Process, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use serde_json::{json, Value};
+
+use nbeam_benches::output::{create_parent, default_out, workspace_dir, write_results};
+use nbeam_benches::peer::{iox, run_role, uds, RowDir};
+use nbeam_benches::{breakdown, floor};
+use nbeam_benches::{cell, machine};
+use nbeam_shared::config::{ClockMode, RtProfile};
+use nbeam_shared::node::Percentiles;
+use nbeam_shared::{Role, Scenario};
+use nbeam_supervisor::pipeline::{self, RunOptions};
+use nbeam_supervisor::scenarios;
+
+/// The systems, in the order a round runs them.
+const SYSTEMS: [&str; 6] = ["nbeam", "iceoryx2", "dora", "zenoh", "uds", "floor"];
+
+/// dora's CLI, the version of the node API the peers' nodes build with.
+const DORA_CLI: &str = "dora-rs-cli==1.1.0";
+
+/// A row's processes get this long beyond the run's duration.
+const ROW_GRACE: Duration = Duration::from_secs(120);
+
+#[derive(Parser)]
+struct Args {
+    /// Loop rates in Hz.
+    #[arg(long, value_delimiter = ',', default_value = "1000,10000")]
+    rates: Vec<f64>,
+    /// Seconds per row.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// Rounds of every system at every rate, interleaved.
+    #[arg(long, default_value_t = 1)]
+    rounds: u32,
+    /// The systems to run (nbeam, iceoryx2, dora, zenoh, uds, floor).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "nbeam,iceoryx2,dora,zenoh,uds,floor"
+    )]
+    systems: Vec<String>,
+    /// The real-time profile for every system's loop processes (and the
+    /// floor thread): `auto` is on as root.
+    #[arg(long, value_enum, default_value_t = ProfileArg::Auto)]
+    rt_profile: ProfileArg,
+    /// CPU hogs (busy processes at normal priority) running through every row.
+    #[arg(long, default_value_t = 0)]
+    hogs: u32,
+    /// Write the results here as JSON (its directory is created).
+    #[arg(long, value_name = "PATH", alias = "out", default_value_os_t = default_out("peer_bench.json"))]
+    json: PathBuf,
+    /// Internal: a loop process of a row (`plant`, `estimator`, `controller`, `hog`).
+    #[arg(long, hide = true)]
+    role: Option<String>,
+    #[arg(long, hide = true)]
+    system: Option<String>,
+    #[arg(long, hide = true)]
+    dir: Option<PathBuf>,
+    #[arg(long, hide = true)]
+    prefix: Option<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ProfileArg {
+    Auto,
+    On,
+    Off,
+}
+
+impl ProfileArg {
+    fn profile(self) -> RtProfile {
+        match self {
+            ProfileArg::Auto => RtProfile::Auto,
+            ProfileArg::On => RtProfile::On,
+            ProfileArg::Off => RtProfile::Off,
+        }
+    }
+}
+
+/// Where the peers' programs are, once built or installed.
+struct Peers {
+    bin_dir: PathBuf,
+    dora: Option<PathBuf>,
+}
+
+fn peers_dir() -> PathBuf {
+    workspace_dir().join("benches/peers")
+}
+
+/// Build the peers' nodes and find (or install) dora's CLI, as far as the
+/// chosen systems need them.
+fn prepare_peers(systems: &[String]) -> anyhow::Result<Option<Peers>> {
+    let wants = |s: &str| systems.iter().any(|x| x == s);
+    if !wants("dora") && !wants("zenoh") {
+        return Ok(None);
+    }
+    let manifest = peers_dir().join("Cargo.toml");
+    eprintln!(
+        "peer_bench: building the peers' nodes ({})",
+        manifest.display()
+    );
+    let status = Process::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into()))
+        .args(["build", "--release", "--locked", "--manifest-path"])
+        .arg(&manifest)
+        .status()
+        .context("running cargo to build benches/peers")?;
+    anyhow::ensure!(
+        status.success(),
+        "building {} failed ({status})",
+        manifest.display()
+    );
+    let dora = if wants("dora") {
+        Some(dora_cli()?)
+    } else {
+        None
+    };
+    Ok(Some(Peers {
+        bin_dir: peers_dir().join("target/release"),
+        dora,
+    }))
+}
+
+/// `dora` on PATH, or the one in the peers' virtual environment, installed
+/// from PyPI the first time.
+fn dora_cli() -> anyhow::Result<PathBuf> {
+    let venv = peers_dir().join("target/venv");
+    let cli = venv.join("bin/dora");
+    if cli.exists() {
+        return Ok(cli);
+    }
+    eprintln!("peer_bench: installing {DORA_CLI} into {}", venv.display());
+    let ok = Process::new("python3")
+        .arg("-m")
+        .arg("venv")
+        .arg(&venv)
+        .status()?
+        .success()
+        && Process::new(venv.join("bin/pip"))
+            .args(["install", "-q", DORA_CLI])
+            .status()?
+            .success();
+    anyhow::ensure!(
+        ok && cli.exists(),
+        "could not install {DORA_CLI} into {} (needs python3-venv and access to PyPI); leave dora out with --systems",
+        venv.display()
+    );
+    Ok(cli)
+}
+
+/// The default scenario in real time at `rate` for the run's duration.
+fn scenario_at(args: &Args, rate: f64) -> anyhow::Result<Scenario> {
+    let mut s = scenarios::DEFAULT.load()?;
+    s.timing.ts = 1.0 / rate;
+    s.timing.duration = args.duration;
+    s.pipeline.mode = ClockMode::Realtime;
+    s.pipeline.rt_profile = args.rt_profile.profile();
+    Ok(s)
+}
+
+/// One row's measurement.
+struct Measured {
+    periods: u64,
+    latency: Option<Percentiles>,
+    lateness: Percentiles,
+    misses: u64,
+    /// The loop processes' CPU over the loop, in cores.
+    cores: f64,
+    rejected: u64,
+    connect_s: Option<f64>,
+    /// `nbeam` only: where one period's latency goes.
+    breakdown: Option<Value>,
+}
+
+fn percentiles(p: Option<Percentiles>) -> Value {
+    p.map_or(
+        Value::Null,
+        |p| json!({"count": p.count, "p50": p.p50, "p99": p.p99, "p999": p.p999, "max": p.max}),
+    )
+}
+
+/// Run one system at one rate in `dir`.
+fn measure(
+    args: &Args,
+    system: &str,
+    scenario: &Scenario,
+    dir: &RowDir,
+    peers: Option<&Peers>,
+) -> anyhow::Result<Measured> {
+    std::fs::write(dir.scenario(), scenario.to_toml_string())?;
+    match system {
+        "nbeam" => nbeam_row(scenario, dir),
+        "floor" => floor_row(scenario),
+        "iceoryx2" | "uds" => {
+            let prefix = format!("nbeam-peer-{}", std::process::id());
+            let children = [Role::Plant, Role::Estimator, Role::Controller].map(|role| {
+                Process::new(std::env::current_exe()?)
+                    .args([
+                        "--role",
+                        role.as_ref(),
+                        "--system",
+                        system,
+                        "--prefix",
+                        &prefix,
+                    ])
+                    .arg("--dir")
+                    .arg(&dir.0)
+                    .spawn()
+            });
+            loop_row(args, dir, collect(children)?)
+        }
+        "zenoh" => {
+            let bin = peers
+                .context("zenoh needs the peers' nodes")?
+                .bin_dir
+                .join("peer-zenoh");
+            let ports = free_ports()?;
+            let ep = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
+            let spawn = |role: Role, i: usize, connect: Vec<String>| {
+                let mut p = Process::new(&bin);
+                p.arg(role.to_string())
+                    .arg("--scenario")
+                    .arg(dir.scenario())
+                    .arg("--result")
+                    .arg(dir.result(role))
+                    .args(["--listen", &ep(i)]);
+                if !connect.is_empty() {
+                    p.args(["--connect", &connect.join(",")]);
+                }
+                p.spawn()
+            };
+            let children = [
+                spawn(Role::Plant, 0, vec![]),
+                spawn(Role::Estimator, 1, vec![ep(0)]),
+                spawn(Role::Controller, 2, vec![ep(0), ep(1)]),
+            ];
+            loop_row(args, dir, collect(children)?)
+        }
+        "dora" => {
+            let peers = peers.context("dora needs the peers' nodes")?;
+            let cli = peers.dora.as_ref().context("dora's CLI")?;
+            let flow = dir.0.join("dataflow.yml");
+            std::fs::write(&flow, dataflow(&peers.bin_dir.join("peer-dora"), dir))?;
+            let child = Process::new(cli)
+                .arg("run")
+                .arg(&flow)
+                .args(["--log-level", "warn"])
+                .current_dir(&dir.0)
+                .stdout(Stdio::null())
+                .spawn()
+                .context("starting `dora run`")?;
+            loop_row(args, dir, vec![child])
+        }
+        other => anyhow::bail!("--systems: unknown system {other:?} (one of {SYSTEMS:?})"),
+    }
+}
+
+fn collect(children: [std::io::Result<Child>; 3]) -> anyhow::Result<Vec<Child>> {
+    let mut out = Vec::new();
+    for c in children {
+        match c {
+            Ok(c) => out.push(c),
+            Err(e) => {
+                kill_all(&mut out);
+                return Err(e).context("starting a loop process");
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn kill_all(children: &mut [Child]) {
+    for c in children.iter_mut() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+/// Three loopback ports free at the moment of asking.
+fn free_ports() -> anyhow::Result<[u16; 3]> {
+    let l: Vec<_> = (0..3)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<_, _>>()?;
+    let port = |i: usize| l[i].local_addr().map(|a| a.port());
+    Ok([port(0)?, port(1)?, port(2)?])
+}
+
+/// The three nodes as a dora dataflow: the plant's measurement to the
+/// estimator, its estimate to the controller, its command back.
+fn dataflow(node: &Path, dir: &RowDir) -> String {
+    let args = |role: Role| {
+        format!(
+            "{role} --scenario {} --result {}",
+            dir.scenario().display(),
+            dir.result(role).display()
+        )
+    };
+    format!(
+        "nodes:\n  - id: plant\n    path: {n}\n    args: {p}\n    inputs:\n      command: controller/command\n    outputs:\n      - measurement\n  - id: estimator\n    path: {n}\n    args: {e}\n    inputs:\n      measurement: plant/measurement\n    outputs:\n      - estimate\n  - id: controller\n    path: {n}\n    args: {c}\n    inputs:\n      estimate: estimator/estimate\n    outputs:\n      - command\n",
+        n = node.display(),
+        p = args(Role::Plant),
+        e = args(Role::Estimator),
+        c = args(Role::Controller),
+    )
+}
+
+/// Wait for a row's processes, then read what each measured.
+fn loop_row(args: &Args, dir: &RowDir, mut children: Vec<Child>) -> anyhow::Result<Measured> {
+    let give_up = Instant::now() + Duration::from_secs_f64(args.duration) + ROW_GRACE;
+    for i in 0..children.len() {
+        loop {
+            if let Some(status) = children[i].try_wait()? {
+                if !status.success() {
+                    kill_all(&mut children);
+                    anyhow::bail!("a loop process failed ({status}); its message is above");
+                }
+                break;
+            }
+            if Instant::now() > give_up {
+                kill_all(&mut children);
+                anyhow::bail!(
+                    "the row did not end within its duration + {} s",
+                    ROW_GRACE.as_secs()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+    let [plant, est, ctl] = dir.results()?;
+    let timing = plant.plant.context("the plant's result has no timing")?;
+    Ok(Measured {
+        periods: timing.periods,
+        latency: Some(timing.loop_latency_us),
+        lateness: timing.tick_lateness_us,
+        misses: timing.deadline_misses,
+        cores: (plant.cpu_s + est.cpu_s + ctl.cpu_s) / plant.wall_s.max(1e-9),
+        rejected: plant.rejected + est.rejected + ctl.rejected,
+        connect_s: Some(timing.connect_s),
+        breakdown: None,
+    })
+}
+
+fn nbeam_row(scenario: &Scenario, dir: &RowDir) -> anyhow::Result<Measured> {
+    let options = RunOptions {
+        mode: None,
+        duration: None,
+        out: dir.0.join("runs"),
+        progress: false,
+        live: None,
+    };
+    let outcome = pipeline::run(scenario, &options).context("the pipeline")?;
+    let sum = &outcome.summary;
+    let p = sum
+        .pipeline
+        .as_ref()
+        .context("the pipeline's summary has no timing")?;
+    Ok(Measured {
+        periods: p.ticks.unwrap_or(0),
+        latency: p.loop_latency_us,
+        lateness: p.tick_lateness_us.unwrap_or_default(),
+        misses: p.deadline_misses.unwrap_or(0),
+        cores: sum.cpu.as_ref().map_or(f64::NAN, |c| c.share_of_one_core),
+        rejected: p.samples_lost,
+        connect_s: None,
+        breakdown: Some(breakdown::of_run(sum)?),
+    })
+}
+
+fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
+    let settings = scenario.settings(Role::Plant);
+    let ts_ns = (scenario.timing.ts * 1e9).round() as u64;
+    let f = floor::measure(
+        ts_ns,
+        scenario.timing.steps(),
+        settings.wait,
+        settings.realtime,
+    )?;
+    Ok(Measured {
+        periods: scenario.timing.steps(),
+        latency: None,
+        lateness: f.lateness,
+        misses: f.misses,
+        cores: f.cpu_s / scenario.timing.duration,
+        rejected: 0,
+        connect_s: None,
+        breakdown: None,
+    })
+}
+
+/// A child of a row: a loop process of `iceoryx2` or `uds`, or a hog.
+fn child(args: &Args, role: &str) -> anyhow::Result<()> {
+    if role == "hog" {
+        loop {
+            std::hint::black_box(0u64.wrapping_add(1));
+        }
+    }
+    nbeam_shared::ipc::quiet_logging();
+    let dir = RowDir(args.dir.clone().context("--dir")?);
+    let role: Role = role.parse().map_err(|e| anyhow::anyhow!("--role: {e}"))?;
+    match args.system.as_deref() {
+        Some("iceoryx2") => {
+            let prefix = args.prefix.clone().context("--prefix")?;
+            let p = prefix.clone();
+            let e = prefix.clone();
+            run_role(
+                &dir,
+                role,
+                move |s| iox::plant(&p, s),
+                move |s| iox::estimator(&e, s),
+                move |s| iox::controller(&prefix, s),
+            )
+        }
+        Some("uds") => {
+            let d = dir.0.clone();
+            run_role(
+                &dir,
+                role,
+                |_| uds::Link::bind(&d, Role::Plant, Role::Estimator),
+                |_| uds::Link::bind(&d, Role::Estimator, Role::Controller),
+                |_| uds::Link::bind(&d, Role::Controller, Role::Plant),
+            )
+        }
+        other => anyhow::bail!("--system {other:?}: a child runs iceoryx2 or uds"),
+    }
+}
+
+/// Busy processes for the whole of a run, killed when dropped.
+struct Hogs(Vec<Child>);
+
+impl Hogs {
+    fn start(n: u32) -> anyhow::Result<Hogs> {
+        let mut hogs = Vec::new();
+        for _ in 0..n {
+            hogs.push(
+                Process::new(std::env::current_exe()?)
+                    .args(["--role", "hog"])
+                    .spawn()?,
+            );
+        }
+        Ok(Hogs(hogs))
+    }
+}
+
+impl Drop for Hogs {
+    fn drop(&mut self) {
+        kill_all(&mut self.0);
+    }
+}
+
+/// The table's line.
+fn print_row(c: [&str; 11]) {
+    println!(
+        "{:>6} {:>9} {:>2} | {:>8} {:>8} {:>8} {:>8} | {:>8} {:>7} | {:>7} {:>5}",
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10]
+    );
+}
+
+fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> Value {
+    json!({
+        "system": system,
+        "rate": rate,
+        "round": round,
+        "wait": if system == "nbeam" { "pipeline defaults (hybrid plant, event stages, polling logger)" } else { "kernel: hybrid plant tick, blocking receives" },
+        "duration_s": args.duration,
+        "periods": m.periods,
+        "rt_profile": args.rt_profile.profile().as_str(),
+        "rt_profile_on": args.rt_profile.profile().enabled(),
+        "hogs": args.hogs,
+        "loop_latency_us": percentiles(m.latency),
+        "tick_lateness_us": percentiles(Some(m.lateness)),
+        "deadline_misses": m.misses,
+        "cores": m.cores,
+        "rejected_or_lost": m.rejected,
+        "connect_s": m.connect_s,
+        "breakdown": m.breakdown,
+    })
+}
+
+fn print_measured(system: &str, rate: f64, round: u32, m: &Measured) {
+    let l = percentiles(m.latency);
+    let late = percentiles(Some(m.lateness));
+    print_row([
+        &rate.to_string(),
+        system,
+        &round.to_string(),
+        &cell(&l["p50"], 1),
+        &cell(&l["p99"], 1),
+        &cell(&l["p999"], 1),
+        &cell(&l["max"], 0),
+        &cell(&late["p99"], 1),
+        &cell(&late["max"], 0),
+        &m.misses.to_string(),
+        &format!("{:.2}", m.cores),
+    ]);
+}
+
+/// The median over rounds of `field.key` of `system`'s rows at `rate`.
+fn median(rows: &[Value], system: &str, rate: f64, field: &str, key: &str) -> Option<f64> {
+    let mut v: Vec<f64> = rows
+        .iter()
+        .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
+        .filter_map(|r| r[field][key].as_f64())
+        .collect();
+    v.sort_by(f64::total_cmp);
+    (!v.is_empty()).then(|| v[v.len() / 2])
+}
+
+/// Ours over each other system, per rate, on the medians over rounds.
+fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
+    let mut out = Vec::new();
+    for &rate in rates {
+        for other in SYSTEMS.iter().filter(|s| !matches!(**s, "nbeam" | "floor")) {
+            let r = |key: &str| {
+                let ours = median(rows, "nbeam", rate, "loop_latency_us", key)?;
+                let theirs = median(rows, other, rate, "loop_latency_us", key)?;
+                Some(ours / theirs)
+            };
+            if let (Some(p50), Some(p99)) = (r("p50"), r("p99")) {
+                println!("{rate:>6} ours/{other:<9} p50 {p50:.2}  p99 {p99:.2}");
+                out.push(json!({"rate": rate, "system": other, "p50": p50, "p99": p99}));
+            }
+        }
+    }
+    out
+}
+
+fn run(args: &Args) -> anyhow::Result<()> {
+    for s in &args.systems {
+        anyhow::ensure!(
+            SYSTEMS.contains(&s.as_str()),
+            "--systems: unknown system {s:?} (one of {SYSTEMS:?})"
+        );
+    }
+    create_parent(&args.json)?;
+    let peers = prepare_peers(&args.systems)?;
+    let base = std::env::temp_dir().join(format!("nbeam-peer-bench-{}", std::process::id()));
+    let _hogs = Hogs::start(args.hogs)?;
+    let mut rows = Vec::new();
+    print_row([
+        "rate", "system", "r", "lat p50", "p99", "p99.9", "max", "late p99", "max", "misses",
+        "cores",
+    ]);
+    for round in 1..=args.rounds {
+        for &rate in &args.rates {
+            let scenario = scenario_at(args, rate)?;
+            for system in SYSTEMS
+                .iter()
+                .filter(|s| args.systems.iter().any(|x| x == *s))
+            {
+                let dir = RowDir(base.join(format!("{system}-{rate}-{round}")));
+                std::fs::create_dir_all(&dir.0)?;
+                let m =
+                    measure(args, system, &scenario, &dir, peers.as_ref()).with_context(|| {
+                        format!(
+                            "{system} at {rate} Hz, round {round} (files in {})",
+                            dir.0.display()
+                        )
+                    })?;
+                print_measured(system, rate, round, &m);
+                if let Some(b) = &m.breakdown {
+                    breakdown::print(b);
+                }
+                rows.push(row_json(args, system, rate, round, &m));
+                let _ = std::fs::remove_dir_all(&dir.0);
+            }
+        }
+    }
+    let ratios = ratios(&rows, &args.rates);
+    let _ = std::fs::remove_dir_all(&base);
+    let result = json!({"bench": "peer", "machine": machine(), "rows": rows, "ratios": ratios});
+    write_results(&args.json, &result)
+}
+
+fn main() -> ExitCode {
+    if let Some(code) = nbeam_supervisor::node_dispatch::dispatch_from_env() {
+        return code;
+    }
+    let args = Args::parse();
+    if let Err(e) = nbeam_shared::ipc::load_domain() {
+        eprintln!("peer_bench: {e}");
+        return ExitCode::FAILURE;
+    }
+    let result = match args.role.as_deref() {
+        Some(role) => child(&args, role),
+        None => run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("peer_bench: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
