@@ -18,7 +18,7 @@ use nbeam_shared::node::{ns_histogram, Percentiles};
 pub const SEGMENTS: [&str; 3] = [
     "measurement sent -> estimate sent (hop 1, estimator wake-up, EKF step)",
     "estimate sent -> command sent (hop 2, controller wake-up, control step)",
-    "command sent -> truth sent (hop 3, plant wake-up, one period's integration)",
+    "command sent -> truth sent (hop 3, plant wake-up, one period's integration; commands in time)",
 ];
 
 /// The breakdown of the run `summary` describes.
@@ -43,7 +43,8 @@ pub fn of_run(summary: &RunSummary) -> anyhow::Result<Value> {
             c.wrapping_sub(e),
             t.wrapping_sub(c),
         ]) {
-            // A stamp earlier than the one before it cannot happen on one clock.
+            // Only a late command is stamped after its period's truth (the
+            // plant held the last one); its hop 3 is not in the loop.
             if d < 1 << 62 {
                 h.saturating_record(d);
             }
@@ -68,7 +69,7 @@ pub fn print(b: &Value) {
     for s in b["segments"].as_array().into_iter().flatten() {
         let us = &s["us"];
         println!(
-            "  {:<78} p50 {:>7.1}  p99 {:>7.1}  p99.9 {:>7.1} µs",
+            "  {:<92} p50 {:>7.1}  p99 {:>7.1}  p99.9 {:>7.1} µs",
             s["segment"].as_str().unwrap_or(""),
             us["p50"].as_f64().unwrap_or(f64::NAN),
             us["p99"].as_f64().unwrap_or(f64::NAN),
@@ -78,7 +79,7 @@ pub fn print(b: &Value) {
     if let Some(h) = b["handling_us"].as_object() {
         for (role, p) in h {
             println!(
-                "  {:<78} p50 {:>7.1}  p99 {:>7.1}  p99.9 {:>7.1} µs",
+                "  {:<92} p50 {:>7.1}  p99 {:>7.1}  p99.9 {:>7.1} µs",
                 format!("{role} handling (input taken -> output sent)"),
                 p["p50"].as_f64().unwrap_or(f64::NAN),
                 p["p99"].as_f64().unwrap_or(f64::NAN),

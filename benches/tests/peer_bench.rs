@@ -59,14 +59,30 @@ fn one_short_row_per_system_accounts_for_every_period() {
             500,
             "{system}: {on_time} on time + {misses} misses"
         );
-        assert_eq!(r["rejected_or_lost"], 0, "{system}");
     }
-    // The pipeline's row explains its latency from the processes' stamps.
+    // The pipeline loses nothing; the socket loop may drop a datagram on a
+    // full queue when the host stalls, and counts it.
+    assert_eq!(
+        rows[0]["rejected_or_lost"], 0,
+        "the pipeline's samples lost"
+    );
+    // The pipeline's row explains its latency from the processes' stamps:
+    // every logged period has the first two segments, and every period
+    // whose command came in time the third (a late command finds the
+    // period's truth already sent).
     let b = &rows[0]["breakdown"];
-    assert_eq!(b["segments"].as_array().unwrap().len(), 3);
-    for s in b["segments"].as_array().unwrap() {
-        assert!(s["us"]["count"].as_u64().unwrap() >= 490, "{s}");
-    }
+    let segments = b["segments"].as_array().unwrap();
+    assert_eq!(segments.len(), 3);
+    let counts: Vec<u64> = segments
+        .iter()
+        .map(|s| s["us"]["count"].as_u64().unwrap())
+        .collect();
+    let on_time = rows[0]["loop_latency_us"]["count"].as_u64().unwrap();
+    assert_eq!(counts[0], counts[1], "{counts:?}");
+    assert!(
+        (on_time..=counts[0]).contains(&counts[2]),
+        "{counts:?} segments, {on_time} on time"
+    );
     assert!(b["handling_us"]["estimator"]["p50"].as_f64().unwrap() > 0.0);
     assert!(
         domain.run_entries().is_empty(),

@@ -49,7 +49,7 @@ pub trait PlantLink {
     /// The next command to arrive by `deadline_ns` (CLOCK_MONOTONIC), or
     /// `None` once it has passed.
     fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>>;
-    /// Arrivals that were not one command.
+    /// Arrivals that were not one command, and sends the transport dropped.
     fn rejected(&self) -> u64;
 }
 
@@ -58,7 +58,7 @@ pub trait StageLink<I, O> {
     /// The next input; `None` when the transport has closed.
     fn recv(&mut self) -> anyhow::Result<Option<I>>;
     fn send(&mut self, out: &O) -> anyhow::Result<()>;
-    /// Arrivals that were not one input.
+    /// Arrivals that were not one input, and sends the transport dropped.
     fn rejected(&self) -> u64;
 }
 
@@ -73,7 +73,8 @@ pub struct ProcessResult {
     pub wall_s: f64,
     /// Inputs handled (the plant: periods run).
     pub handled: u64,
-    /// Inputs that were not one sample of the expected type.
+    /// Inputs that were not one sample of the expected type, and outputs
+    /// the transport dropped.
     pub rejected: u64,
     /// Real-time options refused (`what: why`).
     pub rt_refused: Vec<String>,
@@ -86,7 +87,11 @@ pub struct ProcessResult {
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct PlantTiming {
     pub periods: u64,
+    /// Commands on time (by the next tick), as the pipeline's plant counts.
     pub loop_latency_us: Percentiles,
+    /// Every command that arrived, late ones included: a loop that cannot
+    /// hold the rate still has a latency.
+    pub command_latency_us: Percentiles,
     pub tick_lateness_us: Percentiles,
     pub deadline_misses: u64,
     /// Commands that arrived after their deadline (discarded).
@@ -155,13 +160,10 @@ pub fn run_plant(
             .saturating_record(monotonic_ns().saturating_sub(scheduled));
         let sent = plant.measurement(monotonic_ns());
         link.send(&sent)?;
+        meter.sent(k, sent.stamp_ns);
         let due = scheduled + ts_ns;
         let command = await_command(link, k, due, &mut meter)?;
-        if let Some(c) = &command {
-            meter
-                .latency
-                .saturating_record(c.1.saturating_sub(sent.stamp_ns));
-        } else {
+        if command.is_none() {
             meter.misses += 1;
         }
         plant.apply(command.map(|c| c.0.u));
@@ -188,10 +190,14 @@ fn await_command(
 ) -> anyhow::Result<Option<(Command, u64)>> {
     while let Some(c) = link.recv_until(due)? {
         let at = monotonic_ns();
-        if c.seq == k && !is_probe(c.flags) {
+        if is_probe(c.flags) {
+            continue;
+        }
+        meter.arrived(c.seq, at, c.seq == k);
+        if c.seq == k {
             return Ok(Some((c, at)));
         }
-        meter.late_commands += u64::from(!is_probe(c.flags));
+        meter.late_commands += 1;
     }
     Ok(None)
 }
@@ -287,21 +293,48 @@ macro_rules! flagged {
 
 flagged!(Measurement, Estimate, Command);
 
+/// How many periods back a late command is still timed.
+const SENT_RING: usize = 4096;
+
 /// The plant's histograms and counters.
 struct Meter {
     latency: Histogram<u64>,
+    all_latency: Histogram<u64>,
     lateness: Histogram<u64>,
     misses: u64,
     late_commands: u64,
+    /// When measurement `k` was sent, at `k % SENT_RING`.
+    sent_ns: Box<[u64; SENT_RING]>,
+    last_sent: u64,
 }
 
 impl Meter {
     fn new() -> Meter {
         Meter {
             latency: ns_histogram(),
+            all_latency: ns_histogram(),
             lateness: ns_histogram(),
             misses: 0,
             late_commands: 0,
+            sent_ns: Box::new([0; SENT_RING]),
+            last_sent: 0,
+        }
+    }
+
+    fn sent(&mut self, k: u64, stamp_ns: u64) {
+        self.sent_ns[k as usize % SENT_RING] = stamp_ns;
+        self.last_sent = k;
+    }
+
+    /// Command `seq` arrived at `at`; `on_time` when it is this period's.
+    fn arrived(&mut self, seq: u64, at: u64, on_time: bool) {
+        if seq > self.last_sent || self.last_sent - seq >= SENT_RING as u64 {
+            return;
+        }
+        let latency = at.saturating_sub(self.sent_ns[seq as usize % SENT_RING]);
+        self.all_latency.saturating_record(latency);
+        if on_time {
+            self.latency.saturating_record(latency);
         }
     }
 
@@ -309,6 +342,7 @@ impl Meter {
         PlantTiming {
             periods,
             loop_latency_us: Percentiles::of(&self.latency),
+            command_latency_us: Percentiles::of(&self.all_latency),
             tick_lateness_us: Percentiles::of(&self.lateness),
             deadline_misses: self.misses,
             late_commands: self.late_commands,
@@ -388,6 +422,11 @@ mod tests {
         assert_eq!(t.deadline_misses, 3, "10 and 50 lost, 30 late");
         assert_eq!(t.late_commands, 1, "command 30 arrives in period 31");
         assert_eq!(t.loop_latency_us.count + t.deadline_misses, t.periods);
+        assert_eq!(
+            t.command_latency_us.count,
+            t.loop_latency_us.count + 1,
+            "the late command is timed too"
+        );
         assert_eq!(t.tick_lateness_us.count, t.periods);
     }
 

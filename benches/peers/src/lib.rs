@@ -20,7 +20,9 @@ pub struct NodeArgs {
 impl NodeArgs {
     pub fn parse() -> anyhow::Result<NodeArgs> {
         let mut args = std::env::args().skip(1);
-        let role = args.next().context("usage: ROLE --scenario PATH --result PATH")?;
+        let role = args
+            .next()
+            .context("usage: ROLE --scenario PATH --result PATH")?;
         let role = match role.as_str() {
             "plant" => Role::Plant,
             "estimator" => Role::Estimator,
@@ -29,7 +31,9 @@ impl NodeArgs {
         };
         let (mut scenario, mut result, mut listen, mut connect) = (None, None, None, Vec::new());
         while let Some(flag) = args.next() {
-            let value = args.next().with_context(|| format!("{flag} needs a value"))?;
+            let value = args
+                .next()
+                .with_context(|| format!("{flag} needs a value"))?;
             match flag.as_str() {
                 "--scenario" => scenario = Some(PathBuf::from(value)),
                 "--result" => result = Some(PathBuf::from(value)),

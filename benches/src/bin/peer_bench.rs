@@ -181,6 +181,8 @@ fn scenario_at(args: &Args, rate: f64) -> anyhow::Result<Scenario> {
 struct Measured {
     periods: u64,
     latency: Option<Percentiles>,
+    /// The kernel's systems: every command, late ones included.
+    command_latency: Option<Percentiles>,
     lateness: Percentiles,
     misses: u64,
     /// The loop processes' CPU over the loop, in cores.
@@ -350,6 +352,7 @@ fn loop_row(args: &Args, dir: &RowDir, mut children: Vec<Child>) -> anyhow::Resu
     Ok(Measured {
         periods: timing.periods,
         latency: Some(timing.loop_latency_us),
+        command_latency: Some(timing.command_latency_us),
         lateness: timing.tick_lateness_us,
         misses: timing.deadline_misses,
         cores: (plant.cpu_s + est.cpu_s + ctl.cpu_s) / plant.wall_s.max(1e-9),
@@ -376,6 +379,7 @@ fn nbeam_row(scenario: &Scenario, dir: &RowDir) -> anyhow::Result<Measured> {
     Ok(Measured {
         periods: p.ticks.unwrap_or(0),
         latency: p.loop_latency_us,
+        command_latency: None,
         lateness: p.tick_lateness_us.unwrap_or_default(),
         misses: p.deadline_misses.unwrap_or(0),
         cores: sum.cpu.as_ref().map_or(f64::NAN, |c| c.share_of_one_core),
@@ -397,6 +401,7 @@ fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
     Ok(Measured {
         periods: scenario.timing.steps(),
         latency: None,
+        command_latency: None,
         lateness: f.lateness,
         misses: f.misses,
         cores: f.cpu_s / scenario.timing.duration,
@@ -467,10 +472,10 @@ impl Drop for Hogs {
 }
 
 /// The table's line.
-fn print_row(c: [&str; 11]) {
+fn print_row(c: [&str; 12]) {
     println!(
-        "{:>6} {:>9} {:>2} | {:>8} {:>8} {:>8} {:>8} | {:>8} {:>7} | {:>7} {:>5}",
-        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10]
+        "{:>6} {:>9} {:>2} | {:>8} {:>8} {:>8} {:>8} | {:>8} | {:>8} {:>7} | {:>7} {:>5}",
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11]
     );
 }
 
@@ -486,6 +491,7 @@ fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> V
         "rt_profile_on": args.rt_profile.profile().enabled(),
         "hogs": args.hogs,
         "loop_latency_us": percentiles(m.latency),
+        "command_latency_us": percentiles(m.command_latency),
         "tick_lateness_us": percentiles(Some(m.lateness)),
         "deadline_misses": m.misses,
         "cores": m.cores,
@@ -506,6 +512,7 @@ fn print_measured(system: &str, rate: f64, round: u32, m: &Measured) {
         &cell(&l["p99"], 1),
         &cell(&l["p999"], 1),
         &cell(&l["max"], 0),
+        &cell(&percentiles(m.command_latency)["p50"], 1),
         &cell(&late["p99"], 1),
         &cell(&late["max"], 0),
         &m.misses.to_string(),
@@ -524,6 +531,17 @@ fn median(rows: &[Value], system: &str, rate: f64, field: &str, key: &str) -> Op
     (!v.is_empty()).then(|| v[v.len() / 2])
 }
 
+/// Whether `system` kept `rate`: most of its commands on time in every
+/// round. A loop that did not has no on-time latency worth a ratio.
+fn kept_rate(rows: &[Value], system: &str, rate: f64) -> bool {
+    rows.iter()
+        .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
+        .all(|r| {
+            let on_time = r["loop_latency_us"]["count"].as_u64().unwrap_or(0);
+            on_time * 2 > r["periods"].as_u64().unwrap_or(0)
+        })
+}
+
 /// Ours over each other system, per rate, on the medians over rounds.
 fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
     let mut out = Vec::new();
@@ -534,9 +552,14 @@ fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
                 let theirs = median(rows, other, rate, "loop_latency_us", key)?;
                 Some(ours / theirs)
             };
+            if !kept_rate(rows, other, rate) {
+                println!("{rate:>6} ours/{other:<9} – ({other} had most commands late: no on-time latency to compare)");
+                out.push(json!({"rate": rate, "system": other, "p50": null, "p99": null, "kept_rate": false}));
+                continue;
+            }
             if let (Some(p50), Some(p99)) = (r("p50"), r("p99")) {
                 println!("{rate:>6} ours/{other:<9} p50 {p50:.2}  p99 {p99:.2}");
-                out.push(json!({"rate": rate, "system": other, "p50": p50, "p99": p99}));
+                out.push(json!({"rate": rate, "system": other, "p50": p50, "p99": p99, "kept_rate": true}));
             }
         }
     }
@@ -556,8 +579,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let _hogs = Hogs::start(args.hogs)?;
     let mut rows = Vec::new();
     print_row([
-        "rate", "system", "r", "lat p50", "p99", "p99.9", "max", "late p99", "max", "misses",
-        "cores",
+        "rate", "system", "r", "lat p50", "p99", "p99.9", "max", "all p50", "late p99", "max",
+        "misses", "cores",
     ]);
     for round in 1..=args.rounds {
         for &rate in &args.rates {

@@ -1,5 +1,10 @@
 //! The loop over Unix datagram sockets, as a user would write it by hand:
 //! one bound socket per stage, blocking receives, the samples' own bytes.
+//! Sends do not block: a stage's queue holds `net.unix.max_dgram_qlen`
+//! datagrams (10 by default), and in a ring of blocking sends three full
+//! queues wait on each other for ever once the loop falls behind its rate.
+//! A datagram that finds its queue full is dropped and counted, as a full
+//! iceoryx2 buffer discards.
 
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -20,7 +25,8 @@ pub struct Link {
     next: PathBuf,
     buf: [u8; 256],
     out: Vec<u8>,
-    rejected: u64,
+    /// Arrivals that were not one sample, and sends dropped on a full queue.
+    lost: u64,
 }
 
 impl Link {
@@ -33,24 +39,24 @@ impl Link {
             next: socket(dir, next),
             buf: [0; 256],
             out: Vec::with_capacity(256),
-            rejected: 0,
+            lost: 0,
         })
     }
 
-    /// Send `value` to the next stage; while its socket is not bound yet
-    /// (the row is starting) the datagram is dropped, as a probe may be.
+    /// Send `value` to the next stage without blocking. While its socket is
+    /// not bound yet (the row is starting) or after it has closed, the
+    /// datagram is dropped, as a probe may be; on a full queue it is dropped
+    /// and counted.
     fn put<T: Described>(&mut self, value: &T) -> anyhow::Result<()> {
+        use std::io::ErrorKind::{ConnectionRefused, NotFound, WouldBlock};
         value.encode(&mut self.out);
-        match self.sock.send_to(&self.out, &self.next) {
-            Ok(_) => Ok(()),
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::NotFound | std::io::ErrorKind::ConnectionRefused
-                ) =>
-            {
+        match send_to_dontwait(&self.sock, &self.out, &self.next) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == WouldBlock => {
+                self.lost += 1;
                 Ok(())
             }
+            Err(e) if matches!(e.kind(), NotFound | ConnectionRefused) => Ok(()),
             Err(e) => Err(anyhow::anyhow!("sending to {}: {e}", self.next.display())),
         }
     }
@@ -58,7 +64,7 @@ impl Link {
     /// One datagram as a `T`, `None` (counted) if it is not one.
     fn take<T: Described>(&mut self, n: usize) -> Option<T> {
         let value = T::decode(&self.buf[..n]).ok();
-        self.rejected += u64::from(value.is_none());
+        self.lost += u64::from(value.is_none());
         value
     }
 }
@@ -96,7 +102,7 @@ impl PlantLink for Link {
     }
 
     fn rejected(&self) -> u64 {
-        self.rejected
+        self.lost
     }
 }
 
@@ -115,6 +121,43 @@ impl<I: Described, O: Described> StageLink<I, O> for Link {
     }
 
     fn rejected(&self) -> u64 {
-        self.rejected
+        self.lost
+    }
+}
+
+/// `sendto(2)` with `MSG_DONTWAIT`: std's `send_to` has no flags, and a
+/// connected datagram socket refuses every sender but its peer (EPERM).
+fn send_to_dontwait(sock: &UnixDatagram, bytes: &[u8], to: &Path) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    use std::os::unix::ffi::OsStrExt;
+    // SAFETY: sockaddr_un is plain data.
+    let mut addr: libc::sockaddr_un = unsafe { std::mem::zeroed() };
+    addr.sun_family = libc::AF_UNIX as libc::sa_family_t;
+    let path = to.as_os_str().as_bytes();
+    if path.len() >= addr.sun_path.len() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "socket path too long",
+        ));
+    }
+    for (d, &b) in addr.sun_path.iter_mut().zip(path) {
+        *d = b as libc::c_char;
+    }
+    // SAFETY: a valid socket, `bytes.len()` readable bytes and a complete
+    // sockaddr_un of the size given.
+    let n = unsafe {
+        libc::sendto(
+            sock.as_raw_fd(),
+            bytes.as_ptr().cast(),
+            bytes.len(),
+            libc::MSG_DONTWAIT,
+            (&addr as *const libc::sockaddr_un).cast(),
+            std::mem::size_of::<libc::sockaddr_un>() as libc::socklen_t,
+        )
+    };
+    if n < 0 {
+        Err(std::io::Error::last_os_error())
+    } else {
+        Ok(())
     }
 }

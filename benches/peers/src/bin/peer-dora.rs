@@ -42,7 +42,12 @@ impl Link {
     fn put<T: Described>(&mut self, value: &T) -> anyhow::Result<()> {
         let bytes = value.as_bytes();
         self.node
-            .send_output_bytes(self.output.clone(), MetadataParameters::default(), bytes.len(), bytes)
+            .send_output_bytes(
+                self.output.clone(),
+                MetadataParameters::default(),
+                bytes.len(),
+                bytes,
+            )
             .map_err(|e| anyhow::anyhow!("sending {}: {e}", self.output))
     }
 

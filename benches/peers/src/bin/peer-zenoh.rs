@@ -6,7 +6,7 @@
 //! (no batching) with blocking congestion control, and explicit endpoints
 //! with scouting off, so no discovery runs beside the loop. Payloads of 64
 //! and 56 bytes are far below the size at which Zenoh's shared memory
-//! pays, so the loop uses its network transport.
+//! pays, so it is switched off and the loop uses the network transport.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -41,7 +41,17 @@ fn config(args: &NodeArgs) -> anyhow::Result<Config> {
     set(&mut c, "scouting/multicast/enabled", "false".into())?;
     set(&mut c, "transport/unicast/lowlatency", "true".into())?;
     set(&mut c, "transport/unicast/qos/enabled", "false".into())?;
-    let list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("\"{e}\"")).collect::<Vec<_>>().join(","));
+    // Not announced either: its segment would outlive the process.
+    set(&mut c, "transport/shared_memory/enabled", "false".into())?;
+    let list = |v: &[String]| {
+        format!(
+            "[{}]",
+            v.iter()
+                .map(|e| format!("\"{e}\""))
+                .collect::<Vec<_>>()
+                .join(",")
+        )
+    };
     set(&mut c, "listen/endpoints", list(args.listen.as_slice()))?;
     set(&mut c, "connect/endpoints", list(&args.connect))?;
     Ok(c)
