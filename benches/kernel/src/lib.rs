@@ -9,8 +9,9 @@
 //! Timing is defined as in the pipeline's actuator: tick `k` is scheduled at
 //! `t0 + k Ts` and started with the plant role's wait policy; its lateness
 //! is the start minus the schedule; its loop latency is command `k` received
-//! minus measurement `k` sent; command `k` is due at the next tick, and a
-//! tick without it is a deadline miss (the previous command is held).
+//! minus measurement `k` sent; command `k` is due `deadline_fraction` of a
+//! period after its tick (the next tick by default), and a period without it
+//! is a deadline miss (the previous command is held).
 
 pub mod stages;
 
@@ -55,8 +56,9 @@ pub trait PlantLink {
 
 /// A stage's side of a transport: inputs of `I`, outputs of `O`.
 pub trait StageLink<I, O> {
-    /// The next input; `None` when the transport has closed.
-    fn recv(&mut self) -> anyhow::Result<Option<I>>;
+    /// The next input to arrive by `deadline_ns`, `None` once it has
+    /// passed; an error when the transport has closed.
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>>;
     fn send(&mut self, out: &O) -> anyhow::Result<()>;
     /// Arrivals that were not one input, and sends the transport dropped.
     fn rejected(&self) -> u64;
@@ -123,6 +125,12 @@ pub fn prepare(scenario_path: &Path, role: Role) -> anyhow::Result<(Scenario, Rt
     Ok((scenario, report))
 }
 
+/// How long a stage of `role` waits for its next input: the pipeline's
+/// `input_timeout` for the role.
+pub fn input_timeout(scenario: &Scenario, role: Role) -> Duration {
+    Duration::from_secs_f64(scenario.settings(role).input_timeout_s)
+}
+
 /// A sample from bytes that must be exactly one `T`; `None` is counted by
 /// the caller as rejected.
 pub fn decode<T: Described>(bytes: &[u8]) -> Option<T> {
@@ -148,6 +156,7 @@ pub fn run_plant(
     let settings = scenario.settings(Role::Plant);
     let mut plant = PlantStage::new(scenario)?;
     let ts_ns = (scenario.timing.ts * 1e9).round() as u64;
+    let deadline_ns = (ts_ns as f64 * scenario.pipeline.deadline_fraction).round() as u64;
     let periods = scenario.timing.steps();
     let mut meter = Meter::new();
     let (cpu0, wall0) = (process_cpu_ns(), monotonic_ns());
@@ -158,10 +167,12 @@ pub fn run_plant(
         meter
             .lateness
             .saturating_record(monotonic_ns().saturating_sub(scheduled));
-        let sent = plant.measurement(monotonic_ns());
+        // Stamped as it leaves, as the pipeline's plant stamps it.
+        let mut sent = plant.measurement(0);
+        sent.stamp_ns = monotonic_ns();
         link.send(&sent)?;
         meter.sent(k, sent.stamp_ns);
-        let due = scheduled + ts_ns;
+        let due = scheduled + deadline_ns;
         let command = await_command(link, k, due, &mut meter)?;
         if command.is_none() {
             meter.misses += 1;
@@ -240,16 +251,34 @@ fn drain(link: &mut impl PlantLink) -> anyhow::Result<()> {
 }
 
 /// A stage's loop over `link`: `step` for each input, probes and the end
-/// marker passed on; returns after the end marker.
+/// marker passed on; returns after the end marker, and fails when no input
+/// has come for `input_timeout` (the plant has stopped, or the end marker
+/// was lost), so that no row waits for ever.
 pub fn run_stage<I: Flagged, O>(
     link: &mut impl StageLink<I, O>,
     role: Role,
+    input_timeout: Duration,
     rt_report: &RtReport,
     mut step: impl FnMut(&I) -> O,
 ) -> anyhow::Result<ProcessResult> {
     let mut handled = 0;
     let mut started = None;
-    while let Some(input) = link.recv()? {
+    let mut seen_any = false;
+    loop {
+        // Before the first probe the plant may still be starting.
+        let allowed = if seen_any {
+            input_timeout
+        } else {
+            CONNECT_TIMEOUT
+        };
+        let deadline = monotonic_ns() + allowed.as_nanos() as u64;
+        let Some(input) = link.recv_until(deadline)? else {
+            anyhow::bail!(
+                "{role}: no input for {:.1} s after {handled} periods: the plant has stopped or the end marker was lost",
+                allowed.as_secs_f64()
+            );
+        };
+        seen_any = true;
         if !is_probe(input.flags()) && started.is_none() {
             started = Some((process_cpu_ns(), monotonic_ns()));
         }

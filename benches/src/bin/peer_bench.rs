@@ -32,6 +32,9 @@ use nbeam_shared::{Role, Scenario};
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
+/// The roles of a loop's processes.
+const LOOP_ROLES: [Role; 3] = [Role::Plant, Role::Estimator, Role::Controller];
+
 /// The systems, in the order a round runs them.
 const SYSTEMS: [&str; 6] = ["nbeam", "iceoryx2", "dora", "zenoh", "uds", "floor"];
 
@@ -187,6 +190,9 @@ struct Measured {
     misses: u64,
     /// The loop processes' CPU over the loop, in cores.
     cores: f64,
+    /// Every process the row started (a framework's daemon too), start-up
+    /// included, over the row's wall time.
+    cores_all: Option<f64>,
     rejected: u64,
     connect_s: Option<f64>,
     /// `nbeam` only: where one period's latency goes.
@@ -200,100 +206,146 @@ fn percentiles(p: Option<Percentiles>) -> Value {
     )
 }
 
-/// Run one system at one rate in `dir`.
+/// Run one system at one rate in `dir`; `row` numbers the run's rows.
 fn measure(
     args: &Args,
     system: &str,
     scenario: &Scenario,
     dir: &RowDir,
+    row: usize,
     peers: Option<&Peers>,
 ) -> anyhow::Result<Measured> {
-    std::fs::write(dir.scenario(), scenario.to_toml_string())?;
+    std::fs::write(dir.scenario(), scenario.to_toml_string())
+        .with_context(|| format!("writing {}", dir.scenario().display()))?;
     match system {
         "nbeam" => nbeam_row(scenario, dir),
         "floor" => floor_row(scenario),
         "iceoryx2" | "uds" => {
-            let prefix = format!("nbeam-peer-{}", std::process::id());
-            let children = [Role::Plant, Role::Estimator, Role::Controller].map(|role| {
-                Process::new(std::env::current_exe()?)
-                    .args([
-                        "--role",
-                        role.as_ref(),
-                        "--system",
-                        system,
-                        "--prefix",
-                        &prefix,
-                    ])
-                    .arg("--dir")
-                    .arg(&dir.0)
-                    .spawn()
-            });
-            loop_row(args, dir, collect(children)?)
+            let prefix = format!("nbeam-peer-{}-{row}", std::process::id());
+            loop_row(args, dir, spawn_local(system, dir, &prefix)?)
         }
         "zenoh" => {
-            let bin = peers
-                .context("zenoh needs the peers' nodes")?
-                .bin_dir
-                .join("peer-zenoh");
-            let ports = free_ports()?;
-            let ep = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
-            let spawn = |role: Role, i: usize, connect: Vec<String>| {
-                let mut p = Process::new(&bin);
-                p.arg(role.to_string())
-                    .arg("--scenario")
-                    .arg(dir.scenario())
-                    .arg("--result")
-                    .arg(dir.result(role))
-                    .args(["--listen", &ep(i)]);
-                if !connect.is_empty() {
-                    p.args(["--connect", &connect.join(",")]);
-                }
-                p.spawn()
-            };
-            let children = [
-                spawn(Role::Plant, 0, vec![]),
-                spawn(Role::Estimator, 1, vec![ep(0)]),
-                spawn(Role::Controller, 2, vec![ep(0), ep(1)]),
-            ];
-            loop_row(args, dir, collect(children)?)
+            let peers = peers.context("zenoh needs the peers' nodes")?;
+            loop_row(
+                args,
+                dir,
+                spawn_zenoh(&peers.bin_dir.join("peer-zenoh"), dir)?,
+            )
         }
         "dora" => {
             let peers = peers.context("dora needs the peers' nodes")?;
-            let cli = peers.dora.as_ref().context("dora's CLI")?;
-            let flow = dir.0.join("dataflow.yml");
-            std::fs::write(&flow, dataflow(&peers.bin_dir.join("peer-dora"), dir))?;
-            let child = Process::new(cli)
-                .arg("run")
-                .arg(&flow)
-                .args(["--log-level", "warn"])
-                .current_dir(&dir.0)
-                .stdout(Stdio::null())
-                .spawn()
-                .context("starting `dora run`")?;
-            loop_row(args, dir, vec![child])
+            loop_row(args, dir, spawn_dora(peers, dir)?)
         }
         other => anyhow::bail!("--systems: unknown system {other:?} (one of {SYSTEMS:?})"),
     }
 }
 
-fn collect(children: [std::io::Result<Child>; 3]) -> anyhow::Result<Vec<Child>> {
-    let mut out = Vec::new();
-    for c in children {
-        match c {
-            Ok(c) => out.push(c),
+/// A process of a row, by what it is.
+struct Running {
+    name: String,
+    child: Child,
+}
+
+fn start(name: impl Into<String>, cmd: &mut Process) -> anyhow::Result<Running> {
+    let name = name.into();
+    let child = cmd
+        .spawn()
+        .with_context(|| format!("starting {name} ({:?})", cmd.get_program()))?;
+    Ok(Running { name, child })
+}
+
+/// Start each of `cmds`; if one cannot start, stop those that did.
+fn start_all(cmds: Vec<(String, Process)>) -> anyhow::Result<Vec<Running>> {
+    let mut running = Vec::new();
+    for (name, mut cmd) in cmds {
+        match start(name, &mut cmd) {
+            Ok(r) => running.push(r),
             Err(e) => {
-                kill_all(&mut out);
-                return Err(e).context("starting a loop process");
+                stop_all(&mut running);
+                return Err(e);
             }
         }
     }
-    Ok(out)
+    Ok(running)
 }
 
-fn kill_all(children: &mut [Child]) {
-    for c in children.iter_mut() {
-        let _ = c.kill();
-        let _ = c.wait();
+/// The three loop processes of `iceoryx2` or `uds`: this binary in a role.
+fn spawn_local(system: &str, dir: &RowDir, prefix: &str) -> anyhow::Result<Vec<Running>> {
+    let exe = std::env::current_exe().context("finding peer_bench's own executable")?;
+    let cmds = LOOP_ROLES
+        .iter()
+        .map(|role| {
+            let mut p = Process::new(&exe);
+            p.args([
+                "--role",
+                role.as_ref(),
+                "--system",
+                system,
+                "--prefix",
+                prefix,
+            ])
+            .arg("--dir")
+            .arg(&dir.0);
+            (format!("{system} {role}"), p)
+        })
+        .collect();
+    start_all(cmds)
+}
+
+/// Three Zenoh peers, each listening on its own port; the estimator
+/// dials the plant, the controller both.
+fn spawn_zenoh(bin: &Path, dir: &RowDir) -> anyhow::Result<Vec<Running>> {
+    let ports = free_ports()?;
+    let ep = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
+    let cmds = LOOP_ROLES
+        .iter()
+        .enumerate()
+        .map(|(i, role)| {
+            let mut p = Process::new(bin);
+            p.arg(role.to_string())
+                .arg("--scenario")
+                .arg(dir.scenario())
+                .arg("--result")
+                .arg(dir.result(*role))
+                .args(["--listen", &ep(i)]);
+            if i > 0 {
+                p.args(["--connect", &(0..i).map(ep).collect::<Vec<_>>().join(",")]);
+            }
+            (format!("zenoh {role}"), p)
+        })
+        .collect();
+    start_all(cmds)
+}
+
+/// `dora run` on the row's dataflow.
+fn spawn_dora(peers: &Peers, dir: &RowDir) -> anyhow::Result<Vec<Running>> {
+    let cli = peers.dora.as_ref().context("dora's CLI is not installed")?;
+    let flow = dir.0.join("dataflow.yml");
+    std::fs::write(&flow, dataflow(&peers.bin_dir.join("peer-dora"), dir))
+        .with_context(|| format!("writing {}", flow.display()))?;
+    let mut cmd = Process::new(cli);
+    cmd.arg("run")
+        .arg(&flow)
+        .args(["--log-level", "warn"])
+        .current_dir(&dir.0)
+        .stdout(Stdio::null());
+    Ok(vec![start("dora run", &mut cmd)?])
+}
+
+/// SIGTERM, then SIGKILL to what has not ended within a second, so that
+/// processes that can clean up their shared memory do.
+fn stop_all(running: &mut [Running]) {
+    for r in running.iter_mut() {
+        // SAFETY: kill(2) on a child's pid.
+        unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
+    }
+    let until = Instant::now() + Duration::from_secs(1);
+    for r in running.iter_mut() {
+        while Instant::now() < until && matches!(r.child.try_wait(), Ok(None)) {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = r.child.kill();
+        let _ = r.child.wait();
     }
 }
 
@@ -301,7 +353,8 @@ fn kill_all(children: &mut [Child]) {
 fn free_ports() -> anyhow::Result<[u16; 3]> {
     let l: Vec<_> = (0..3)
         .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
-        .collect::<Result<_, _>>()?;
+        .collect::<Result<_, _>>()
+        .context("finding free loopback ports for the Zenoh peers")?;
     let port = |i: usize| l[i].local_addr().map(|a| a.port());
     Ok([port(0)?, port(1)?, port(2)?])
 }
@@ -325,27 +378,40 @@ fn dataflow(node: &Path, dir: &RowDir) -> String {
     )
 }
 
-/// Wait for a row's processes, then read what each measured.
-fn loop_row(args: &Args, dir: &RowDir, mut children: Vec<Child>) -> anyhow::Result<Measured> {
+/// Wait for a row's processes (all of them watched at once, so one that
+/// fails early ends the row at once), then read what each measured.
+fn loop_row(args: &Args, dir: &RowDir, mut running: Vec<Running>) -> anyhow::Result<Measured> {
     let give_up = Instant::now() + Duration::from_secs_f64(args.duration) + ROW_GRACE;
-    for i in 0..children.len() {
-        loop {
-            if let Some(status) = children[i].try_wait()? {
+    let mut done = vec![false; running.len()];
+    while done.iter().any(|d| !d) {
+        for (i, r) in running.iter_mut().enumerate() {
+            if done[i] {
+                continue;
+            }
+            if let Some(status) = r.child.try_wait()? {
                 if !status.success() {
-                    kill_all(&mut children);
-                    anyhow::bail!("a loop process failed ({status}); its message is above");
+                    let name = r.name.clone();
+                    stop_all(&mut running);
+                    anyhow::bail!("{name} failed ({status}); its message is above");
                 }
-                break;
+                done[i] = true;
             }
-            if Instant::now() > give_up {
-                kill_all(&mut children);
-                anyhow::bail!(
-                    "the row did not end within its duration + {} s",
-                    ROW_GRACE.as_secs()
-                );
-            }
-            std::thread::sleep(Duration::from_millis(20));
         }
+        if Instant::now() > give_up {
+            let hung: Vec<String> = running
+                .iter()
+                .zip(&done)
+                .filter(|(_, d)| !**d)
+                .map(|(r, _)| r.name.clone())
+                .collect();
+            stop_all(&mut running);
+            anyhow::bail!(
+                "{} did not end within the row's duration + {} s",
+                hung.join(", "),
+                ROW_GRACE.as_secs()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
     }
     let [plant, est, ctl] = dir.results()?;
     let timing = plant.plant.context("the plant's result has no timing")?;
@@ -356,6 +422,7 @@ fn loop_row(args: &Args, dir: &RowDir, mut children: Vec<Child>) -> anyhow::Resu
         lateness: timing.tick_lateness_us,
         misses: timing.deadline_misses,
         cores: (plant.cpu_s + est.cpu_s + ctl.cpu_s) / plant.wall_s.max(1e-9),
+        cores_all: None,
         rejected: plant.rejected + est.rejected + ctl.rejected,
         connect_s: Some(timing.connect_s),
         breakdown: None,
@@ -383,6 +450,7 @@ fn nbeam_row(scenario: &Scenario, dir: &RowDir) -> anyhow::Result<Measured> {
         lateness: p.tick_lateness_us.unwrap_or_default(),
         misses: p.deadline_misses.unwrap_or(0),
         cores: sum.cpu.as_ref().map_or(f64::NAN, |c| c.share_of_one_core),
+        cores_all: None,
         rejected: p.samples_lost,
         connect_s: None,
         breakdown: Some(breakdown::of_run(sum)?),
@@ -405,6 +473,7 @@ fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
         lateness: f.lateness,
         misses: f.misses,
         cores: f.cpu_s / scenario.timing.duration,
+        cores_all: None,
         rejected: 0,
         connect_s: None,
         breakdown: None,
@@ -414,6 +483,9 @@ fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
 /// A child of a row: a loop process of `iceoryx2` or `uds`, or a hog.
 fn child(args: &Args, role: &str) -> anyhow::Result<()> {
     if role == "hog" {
+        // SAFETY: prctl with integer arguments: die with the benchmark,
+        // however it ends.
+        unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL, 0, 0, 0) };
         loop {
             std::hint::black_box(0u64.wrapping_add(1));
         }
@@ -448,27 +520,37 @@ fn child(args: &Args, role: &str) -> anyhow::Result<()> {
     }
 }
 
-/// Busy processes for the whole of a run, killed when dropped.
-struct Hogs(Vec<Child>);
+/// Busy processes for the whole of a run, stopped when dropped (and
+/// by the kernel should the benchmark die first).
+struct Hogs(Vec<Running>);
 
 impl Hogs {
     fn start(n: u32) -> anyhow::Result<Hogs> {
-        let mut hogs = Vec::new();
-        for _ in 0..n {
-            hogs.push(
-                Process::new(std::env::current_exe()?)
-                    .args(["--role", "hog"])
-                    .spawn()?,
-            );
-        }
-        Ok(Hogs(hogs))
+        let exe = std::env::current_exe().context("finding peer_bench's own executable")?;
+        let cmds = (0..n)
+            .map(|i| {
+                let mut p = Process::new(&exe);
+                p.args(["--role", "hog"]);
+                (format!("CPU hog {i}"), p)
+            })
+            .collect();
+        Ok(Hogs(start_all(cmds)?))
     }
 }
 
 impl Drop for Hogs {
     fn drop(&mut self) {
-        kill_all(&mut self.0);
+        stop_all(&mut self.0);
     }
+}
+
+/// CPU time of every child this process has waited for, s.
+fn children_cpu_s() -> f64 {
+    // SAFETY: getrusage writes one rusage.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
+    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
+    s(u.ru_utime) + s(u.ru_stime)
 }
 
 /// The table's line.
@@ -479,12 +561,22 @@ fn print_row(c: [&str; 12]) {
     );
 }
 
+/// How a system's processes wait: every plant starts its tick with the
+/// plant role's hybrid wait; what differs is how inputs are awaited.
+fn wait_of(system: &str) -> &'static str {
+    match system {
+        "nbeam" | "iceoryx2" => "the pipeline's: hybrid (sleep to 60 µs before the input is due, poll up to 250 µs, then block on the event); a polling logger beside nbeam",
+        "floor" => "hybrid tick, no inputs",
+        _ => "hybrid tick; inputs by a blocking receive with a deadline",
+    }
+}
+
 fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> Value {
     json!({
         "system": system,
         "rate": rate,
         "round": round,
-        "wait": if system == "nbeam" { "pipeline defaults (hybrid plant, event stages, polling logger)" } else { "kernel: hybrid plant tick, blocking receives" },
+        "wait": wait_of(system),
         "duration_s": args.duration,
         "periods": m.periods,
         "rt_profile": args.rt_profile.profile().as_str(),
@@ -495,6 +587,7 @@ fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> V
         "tick_lateness_us": percentiles(Some(m.lateness)),
         "deadline_misses": m.misses,
         "cores": m.cores,
+        "cores_all": m.cores_all,
         "rejected_or_lost": m.rejected,
         "connect_s": m.connect_s,
         "breakdown": m.breakdown,
@@ -532,10 +625,12 @@ fn median(rows: &[Value], system: &str, rate: f64, field: &str, key: &str) -> Op
 }
 
 /// Whether `system` kept `rate`: most of its commands on time in every
-/// round. A loop that did not has no on-time latency worth a ratio.
+/// round that measured it. A loop that did not has no on-time latency
+/// worth a ratio.
 fn kept_rate(rows: &[Value], system: &str, rate: f64) -> bool {
     rows.iter()
         .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
+        .filter(|r| r["error"].is_null())
         .all(|r| {
             let on_time = r["loop_latency_us"]["count"].as_u64().unwrap_or(0);
             on_time * 2 > r["periods"].as_u64().unwrap_or(0)
@@ -552,8 +647,11 @@ fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
                 let theirs = median(rows, other, rate, "loop_latency_us", key)?;
                 Some(ours / theirs)
             };
-            if !kept_rate(rows, other, rate) {
-                println!("{rate:>6} ours/{other:<9} – ({other} had most commands late: no on-time latency to compare)");
+            if let Some(late) = ["nbeam", other]
+                .into_iter()
+                .find(|s| !kept_rate(rows, s, rate))
+            {
+                println!("{rate:>6} ours/{other:<9} – ({late} had most commands late: no on-time latency to compare)");
                 out.push(json!({"rate": rate, "system": other, "p50": null, "p99": null, "kept_rate": false}));
                 continue;
             }
@@ -578,6 +676,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let base = std::env::temp_dir().join(format!("nbeam-peer-bench-{}", std::process::id()));
     let _hogs = Hogs::start(args.hogs)?;
     let mut rows = Vec::new();
+    let mut failed = 0;
     print_row([
         "rate", "system", "r", "lat p50", "p99", "p99.9", "max", "all p50", "late p99", "max",
         "misses", "cores",
@@ -590,27 +689,47 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 .filter(|s| args.systems.iter().any(|x| x == *s))
             {
                 let dir = RowDir(base.join(format!("{system}-{rate}-{round}")));
-                std::fs::create_dir_all(&dir.0)?;
-                let m =
-                    measure(args, system, &scenario, &dir, peers.as_ref()).with_context(|| {
-                        format!(
-                            "{system} at {rate} Hz, round {round} (files in {})",
-                            dir.0.display()
-                        )
-                    })?;
-                print_measured(system, rate, round, &m);
-                if let Some(b) = &m.breakdown {
-                    breakdown::print(b);
+                std::fs::create_dir_all(&dir.0)
+                    .with_context(|| format!("creating {}", dir.0.display()))?;
+                let before = children_cpu_s();
+                let started = Instant::now();
+                match measure(args, system, &scenario, &dir, rows.len(), peers.as_ref()) {
+                    Ok(mut m) => {
+                        let wall = started.elapsed().as_secs_f64();
+                        m.cores_all =
+                            (*system != "floor").then(|| (children_cpu_s() - before) / wall);
+                        print_measured(system, rate, round, &m);
+                        if let Some(b) = &m.breakdown {
+                            breakdown::print(b);
+                        }
+                        rows.push(row_json(args, system, rate, round, &m));
+                        let _ = std::fs::remove_dir_all(&dir.0);
+                    }
+                    // A failed row is kept as such (its files too), and
+                    // the rest of the run goes on.
+                    Err(e) => {
+                        let why = format!("{e:#}");
+                        eprintln!("peer_bench: {system} at {rate} Hz, round {round} failed (files in {}): {why}", dir.0.display());
+                        failed += 1;
+                        rows.push(
+                            json!({"system": system, "rate": rate, "round": round, "error": why}),
+                        );
+                    }
                 }
-                rows.push(row_json(args, system, rate, round, &m));
-                let _ = std::fs::remove_dir_all(&dir.0);
             }
         }
     }
     let ratios = ratios(&rows, &args.rates);
-    let _ = std::fs::remove_dir_all(&base);
+    if failed == 0 {
+        let _ = std::fs::remove_dir_all(&base);
+    }
     let result = json!({"bench": "peer", "machine": machine(), "rows": rows, "ratios": ratios});
-    write_results(&args.json, &result)
+    write_results(&args.json, &result)?;
+    anyhow::ensure!(
+        failed == 0,
+        "{failed} rows failed (their reasons are above and in the JSON)"
+    );
+    Ok(())
 }
 
 fn main() -> ExitCode {

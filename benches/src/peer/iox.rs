@@ -13,9 +13,6 @@ use nbeam_shared::{Role, Scenario};
 use iceoryx2::prelude::{Node, ZeroCopySend};
 use std::fmt::Debug;
 
-/// How long a stage waits for an input before it looks for SIGTERM.
-const STAGE_WAIT_NS: u64 = 1_000_000_000;
-
 /// One input topic and one output topic.
 pub struct Link<I: Debug + ZeroCopySend + 'static, O: Debug + ZeroCopySend + 'static> {
     _node: Node<Ipc>,
@@ -66,7 +63,10 @@ where
             let expected = self.period_ns.zip(self.last_stamp_ns).map(|(p, s)| s + p);
             let wake = self.wait.wait_on(&self.inlet, expected, deadline_ns)?;
             if wake == Wake::TerminationRequested {
-                anyhow::bail!("terminated");
+                anyhow::bail!(
+                    "stopped by SIGTERM or SIGINT while waiting on {}",
+                    self.inlet.name()
+                );
             }
         }
     }
@@ -114,19 +114,17 @@ where
     I: Debug + ZeroCopySend + Copy + Flagged + 'static,
     O: Debug + ZeroCopySend + Copy + 'static,
 {
-    fn recv(&mut self) -> anyhow::Result<Option<I>> {
-        loop {
-            if let Some(v) = self.next_by(monotonic_ns() + STAGE_WAIT_NS)? {
-                return Ok(Some(v));
-            }
-        }
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
+        self.next_by(deadline_ns)
     }
 
     fn send(&mut self, out: &O) -> anyhow::Result<()> {
         Ok(self.outlet.send(*out)?)
     }
 
-    /// Shared memory carries typed samples: nothing arrives to reject.
+    /// Typed samples arrive whole; what the history overwrote for a
+    /// subscriber that fell behind is not seen here (the plant's misses
+    /// show it).
     fn rejected(&self) -> u64 {
         0
     }

@@ -10,18 +10,22 @@ use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use nbeam_loop_kernel::{PlantLink, StageLink};
+use nbeam_loop_kernel::{Flagged, PlantLink, StageLink};
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::samples::{Command, Described};
+use nbeam_shared::samples::{Command, Described, Measurement, FLAG_END};
 use nbeam_shared::Role;
 
 use crate::wire::Wire;
 
 use super::socket;
 
+/// Milliseconds the end marker waits for room in a full queue.
+const END_PATIENCE: u32 = 1000;
+
 /// A stage's socket and where its output goes.
 pub struct Link {
     sock: UnixDatagram,
+    own: PathBuf,
     next: PathBuf,
     buf: [u8; 256],
     out: Vec<u8>,
@@ -34,8 +38,15 @@ impl Link {
     pub fn bind(dir: &Path, role: Role, next: Role) -> anyhow::Result<Link> {
         let own = socket(dir, role);
         let _ = std::fs::remove_file(&own);
+        let sock = UnixDatagram::bind(&own).map_err(|e| {
+            anyhow::anyhow!(
+                "binding {}: {e} (a shorter TMPDIR helps if the path is too long)",
+                own.display()
+            )
+        })?;
         Ok(Link {
-            sock: UnixDatagram::bind(&own)?,
+            sock,
+            own,
             next: socket(dir, next),
             buf: [0; 256],
             out: Vec::with_capacity(256),
@@ -46,19 +57,30 @@ impl Link {
     /// Send `value` to the next stage without blocking. While its socket is
     /// not bound yet (the row is starting) or after it has closed, the
     /// datagram is dropped, as a probe may be; on a full queue it is dropped
-    /// and counted.
-    fn put<T: Described>(&mut self, value: &T) -> anyhow::Result<()> {
+    /// and counted, except the end marker, which waits up to a second for
+    /// room: without it the next stage would wait out its input timeout.
+    fn put<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
         use std::io::ErrorKind::{ConnectionRefused, NotFound, WouldBlock};
         value.encode(&mut self.out);
-        match send_to_dontwait(&self.sock, &self.out, &self.next) {
-            Ok(()) => Ok(()),
-            Err(e) if e.kind() == WouldBlock => {
-                self.lost += 1;
-                Ok(())
+        let patience = if value.flags() & FLAG_END != 0 {
+            END_PATIENCE
+        } else {
+            0
+        };
+        for attempt in 0..=patience {
+            match send_to_dontwait(&self.sock, &self.out, &self.next) {
+                Ok(()) => return Ok(()),
+                Err(e) if e.kind() == WouldBlock => {
+                    if attempt < patience {
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                }
+                Err(e) if matches!(e.kind(), NotFound | ConnectionRefused) => return Ok(()),
+                Err(e) => anyhow::bail!("sending to {}: {e}", self.next.display()),
             }
-            Err(e) if matches!(e.kind(), NotFound | ConnectionRefused) => Ok(()),
-            Err(e) => Err(anyhow::anyhow!("sending to {}: {e}", self.next.display())),
         }
+        self.lost += 1;
+        Ok(())
     }
 
     /// One datagram as a `T`, `None` (counted) if it is not one.
@@ -67,14 +89,10 @@ impl Link {
         self.lost += u64::from(value.is_none());
         value
     }
-}
 
-impl PlantLink for Link {
-    fn send(&mut self, m: &nbeam_shared::samples::Measurement) -> anyhow::Result<()> {
-        self.put(m)
-    }
-
-    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+    /// The next `T` to arrive by `deadline_ns`.
+    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+        use std::io::ErrorKind::{TimedOut, WouldBlock};
         loop {
             let left = deadline_ns.saturating_sub(monotonic_ns());
             if left == 0 {
@@ -84,21 +102,24 @@ impl PlantLink for Link {
                 .set_read_timeout(Some(Duration::from_nanos(left)))?;
             match self.sock.recv(&mut self.buf) {
                 Ok(n) => {
-                    if let Some(c) = self.take(n) {
-                        return Ok(Some(c));
+                    if let Some(v) = self.take(n) {
+                        return Ok(Some(v));
                     }
                 }
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) =>
-                {
-                    return Ok(None)
-                }
-                Err(e) => return Err(e.into()),
+                Err(e) if matches!(e.kind(), WouldBlock | TimedOut) => return Ok(None),
+                Err(e) => anyhow::bail!("receiving on {}: {e}", self.own.display()),
             }
         }
+    }
+}
+
+impl PlantLink for Link {
+    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
+        self.put(m)
+    }
+
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+        self.next_by(deadline_ns)
     }
 
     fn rejected(&self) -> u64 {
@@ -106,14 +127,9 @@ impl PlantLink for Link {
     }
 }
 
-impl<I: Described, O: Described> StageLink<I, O> for Link {
-    fn recv(&mut self) -> anyhow::Result<Option<I>> {
-        loop {
-            let n = self.sock.recv(&mut self.buf)?;
-            if let Some(v) = self.take(n) {
-                return Ok(Some(v));
-            }
-        }
+impl<I: Described, O: Described + Flagged> StageLink<I, O> for Link {
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
+        self.next_by(deadline_ns)
     }
 
     fn send(&mut self, out: &O) -> anyhow::Result<()> {
@@ -137,7 +153,10 @@ fn send_to_dontwait(sock: &UnixDatagram, bytes: &[u8], to: &Path) -> std::io::Re
     if path.len() >= addr.sun_path.len() {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
-            "socket path too long",
+            format!(
+                "{} is too long for a socket address (use a shorter TMPDIR)",
+                to.display()
+            ),
         ));
     }
     for (d, &b) in addr.sun_path.iter_mut().zip(path) {

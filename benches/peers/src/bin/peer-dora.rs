@@ -11,8 +11,8 @@ use dora_node_api::dora_core::config::DataId;
 use dora_node_api::{DoraNode, Event, EventStream, MetadataParameters};
 
 use nbeam_loop_kernel::{
-    decode, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink, ProcessResult,
-    StageLink,
+    decode, input_timeout, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink,
+    ProcessResult, StageLink,
 };
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
@@ -66,27 +66,37 @@ impl Link {
     }
 }
 
+impl Link {
+    /// The next `T` to arrive by `deadline_ns`. A timeout comes back from
+    /// dora as an `Event::Error`, which `take` passes over like any event
+    /// that is not an input; the deadline then ends the wait.
+    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+        loop {
+            let left = deadline_ns.saturating_sub(monotonic_ns());
+            if left == 0 {
+                return Ok(None);
+            }
+            let Some(event) = self.events.recv_timeout(Duration::from_nanos(left)) else {
+                anyhow::bail!("dora closed the node's event stream before the end marker");
+            };
+            match self.take(event) {
+                Some(Some(v)) => return Ok(Some(v)),
+                Some(None) => continue,
+                None => anyhow::bail!(
+                    "dora stopped the node, or closed its input, before the end marker"
+                ),
+            }
+        }
+    }
+}
+
 impl PlantLink for Link {
     fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
         self.put(m)
     }
 
     fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
-        loop {
-            let left = deadline_ns.saturating_sub(monotonic_ns());
-            if left == 0 {
-                return Ok(None);
-            }
-            // A timeout comes back as an `Event::Error`, which `take` skips.
-            let Some(event) = self.events.recv_timeout(Duration::from_nanos(left)) else {
-                anyhow::bail!("the dataflow closed the plant's event stream");
-            };
-            match self.take(event) {
-                Some(Some(c)) => return Ok(Some(c)),
-                Some(None) => continue,
-                None => anyhow::bail!("the controller's output closed before the end of the run"),
-            }
-        }
+        self.next_by(deadline_ns)
     }
 
     fn rejected(&self) -> u64 {
@@ -95,17 +105,8 @@ impl PlantLink for Link {
 }
 
 impl<I: Described, O: Described> StageLink<I, O> for Link {
-    fn recv(&mut self) -> anyhow::Result<Option<I>> {
-        loop {
-            let Some(event) = self.events.recv() else {
-                return Ok(None);
-            };
-            match self.take(event) {
-                Some(Some(v)) => return Ok(Some(v)),
-                Some(None) => continue,
-                None => return Ok(None),
-            }
-        }
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
+        self.next_by(deadline_ns)
     }
 
     fn send(&mut self, out: &O) -> anyhow::Result<()> {
@@ -119,19 +120,28 @@ impl<I: Described, O: Described> StageLink<I, O> for Link {
 
 fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
     let (scenario, rt) = args.prepare()?;
+    let timeout = input_timeout(&scenario, args.role);
     match args.role {
         Role::Plant => run_plant(&mut Link::open("measurement")?, &scenario, &rt),
         Role::Estimator => {
             let mut stage = EstimatorStage::new(&scenario)?;
-            run_stage::<Measurement, Estimate>(&mut Link::open("estimate")?, args.role, &rt, |m| {
-                stage.handle(m, monotonic_ns())
-            })
+            run_stage::<Measurement, Estimate>(
+                &mut Link::open("estimate")?,
+                args.role,
+                timeout,
+                &rt,
+                |m| stage.handle(m, monotonic_ns()),
+            )
         }
         Role::Controller => {
             let mut stage = ControllerStage::new(&scenario)?;
-            run_stage::<Estimate, Command>(&mut Link::open("command")?, args.role, &rt, |e| {
-                stage.handle(e, monotonic_ns())
-            })
+            run_stage::<Estimate, Command>(
+                &mut Link::open("command")?,
+                args.role,
+                timeout,
+                &rt,
+                |e| stage.handle(e, monotonic_ns()),
+            )
         }
         Role::Logger => anyhow::bail!("the peer loop has no logger"),
     }

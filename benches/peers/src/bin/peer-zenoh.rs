@@ -2,9 +2,9 @@
 //! its output on a key the next subscribes to.
 //!
 //! Configured as Zenoh's documentation recommends for low latency: the
-//! low-latency unicast transport (which needs QoS off), express publishers
-//! (no batching) with blocking congestion control, and explicit endpoints
-//! with scouting off, so no discovery runs beside the loop. Payloads of 64
+//! low-latency unicast transport (which needs QoS off, so no priorities),
+//! express publishers (no batching) with blocking congestion control, and
+//! explicit endpoints with scouting off, so no discovery runs beside the loop. Payloads of 64
 //! and 56 bytes are far below the size at which Zenoh's shared memory
 //! pays, so it is switched off and the loop uses the network transport.
 
@@ -14,13 +14,13 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::pubsub::{Publisher, Subscriber};
-use zenoh::qos::{CongestionControl, Priority};
+use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Config, Session, Wait};
 
 use nbeam_loop_kernel::{
-    decode, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink, ProcessResult,
-    StageLink,
+    decode, input_timeout, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink,
+    ProcessResult, StageLink,
 };
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
@@ -74,7 +74,6 @@ impl Link {
             .declare_publisher(output)
             .express(true)
             .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
             .wait()
             .map_err(|e| anyhow::anyhow!("publisher on {output}: {e}"))?;
         let subscriber = session
@@ -96,6 +95,21 @@ impl Link {
             .map_err(|e| anyhow::anyhow!("put on {}: {e}", self.publisher.key_expr()))
     }
 
+    /// The next `T` to arrive by `deadline_ns`.
+    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+        loop {
+            let left = Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()));
+            let got = self
+                .subscriber
+                .recv_deadline(Instant::now() + left)
+                .map_err(|e| anyhow::anyhow!("receiving on {}: {e}", self.subscriber.key_expr()))?;
+            let Some(sample) = got else { return Ok(None) };
+            if let Some(v) = self.take(sample) {
+                return Ok(Some(v));
+            }
+        }
+    }
+
     /// A sample of `T`, or `None` (counted) for bytes that are not one.
     fn take<T: Described>(&mut self, sample: Sample) -> Option<T> {
         let value = decode::<T>(&sample.payload().to_bytes());
@@ -110,17 +124,7 @@ impl PlantLink for Link {
     }
 
     fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
-        loop {
-            let left = Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()));
-            let got = self
-                .subscriber
-                .recv_deadline(Instant::now() + left)
-                .map_err(|e| anyhow::anyhow!("receiving on {COMMAND}: {e}"))?;
-            let Some(sample) = got else { return Ok(None) };
-            if let Some(c) = self.take(sample) {
-                return Ok(Some(c));
-            }
-        }
+        self.next_by(deadline_ns)
     }
 
     fn rejected(&self) -> u64 {
@@ -129,15 +133,8 @@ impl PlantLink for Link {
 }
 
 impl<I: Described, O: Described> StageLink<I, O> for Link {
-    fn recv(&mut self) -> anyhow::Result<Option<I>> {
-        loop {
-            let Ok(sample) = self.subscriber.recv() else {
-                return Ok(None);
-            };
-            if let Some(v) = self.take(sample) {
-                return Ok(Some(v));
-            }
-        }
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
+        self.next_by(deadline_ns)
     }
 
     fn send(&mut self, out: &O) -> anyhow::Result<()> {
@@ -151,19 +148,20 @@ impl<I: Described, O: Described> StageLink<I, O> for Link {
 
 fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
     let (scenario, rt) = args.prepare()?;
+    let timeout = input_timeout(&scenario, args.role);
     match args.role {
         Role::Plant => run_plant(&mut Link::open(args, COMMAND, MEASUREMENT)?, &scenario, &rt),
         Role::Estimator => {
             let mut stage = EstimatorStage::new(&scenario)?;
             let mut link = Link::open(args, MEASUREMENT, ESTIMATE)?;
-            run_stage::<Measurement, Estimate>(&mut link, args.role, &rt, |m| {
+            run_stage::<Measurement, Estimate>(&mut link, args.role, timeout, &rt, |m| {
                 stage.handle(m, monotonic_ns())
             })
         }
         Role::Controller => {
             let mut stage = ControllerStage::new(&scenario)?;
             let mut link = Link::open(args, ESTIMATE, COMMAND)?;
-            run_stage::<Estimate, Command>(&mut link, args.role, &rt, |e| {
+            run_stage::<Estimate, Command>(&mut link, args.role, timeout, &rt, |e| {
                 stage.handle(e, monotonic_ns())
             })
         }
