@@ -195,6 +195,8 @@ struct Measured {
     cores_all: Option<f64>,
     rejected: u64,
     connect_s: Option<f64>,
+    /// `nbeam` only: periods the plant's watchdog applied the safe command.
+    safe_command_periods: Option<u64>,
     /// `nbeam` only: where one period's latency goes.
     breakdown: Option<Value>,
 }
@@ -425,6 +427,7 @@ fn loop_row(args: &Args, dir: &RowDir, mut running: Vec<Running>) -> anyhow::Res
         cores_all: None,
         rejected: plant.rejected + est.rejected + ctl.rejected,
         connect_s: Some(timing.connect_s),
+        safe_command_periods: None,
         breakdown: None,
     })
 }
@@ -453,6 +456,7 @@ fn nbeam_row(scenario: &Scenario, dir: &RowDir) -> anyhow::Result<Measured> {
         cores_all: None,
         rejected: p.samples_lost,
         connect_s: None,
+        safe_command_periods: p.safe_command_periods,
         breakdown: Some(breakdown::of_run(sum)?),
     })
 }
@@ -476,6 +480,7 @@ fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
         cores_all: None,
         rejected: 0,
         connect_s: None,
+        safe_command_periods: None,
         breakdown: None,
     })
 }
@@ -590,6 +595,7 @@ fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> V
         "cores_all": m.cores_all,
         "rejected_or_lost": m.rejected,
         "connect_s": m.connect_s,
+        "safe_command_periods": m.safe_command_periods,
         "breakdown": m.breakdown,
     })
 }
