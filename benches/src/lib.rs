@@ -36,3 +36,22 @@ pub fn cell(v: &Value, prec: usize) -> String {
     v.as_f64()
         .map_or_else(|| "–".to_string(), |x| format!("{x:.prec$}"))
 }
+
+/// `--rt-profile` on a benchmark's command line.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProfileArg {
+    Auto,
+    On,
+    Off,
+}
+
+impl ProfileArg {
+    pub fn profile(self) -> nbeam_shared::config::RtProfile {
+        use nbeam_shared::config::RtProfile;
+        match self {
+            ProfileArg::Auto => RtProfile::Auto,
+            ProfileArg::On => RtProfile::On,
+            ProfileArg::Off => RtProfile::Off,
+        }
+    }
+}

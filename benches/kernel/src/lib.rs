@@ -64,6 +64,48 @@ pub trait StageLink<I, O> {
     fn rejected(&self) -> u64;
 }
 
+/// A transport that moves any sample as its bytes; the plant's and the
+/// stages' links follow from it, so such a transport says only how bytes
+/// move.
+pub trait ByteLink {
+    /// Send one sample (`Flagged`, so that a transport can treat the end
+    /// marker with more care than a sample the next period replaces).
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()>;
+    /// The next sample of `T` to arrive by `deadline_ns`, `None` once it
+    /// has passed.
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>>;
+    /// Arrivals that were not one sample, and sends the transport dropped.
+    fn lost(&self) -> u64;
+}
+
+impl<L: ByteLink> PlantLink for L {
+    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
+        self.send_sample(m)
+    }
+
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+        self.recv_sample_until(deadline_ns)
+    }
+
+    fn rejected(&self) -> u64 {
+        self.lost()
+    }
+}
+
+impl<L: ByteLink, I: Described, O: Described + Flagged> StageLink<I, O> for L {
+    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
+        self.recv_sample_until(deadline_ns)
+    }
+
+    fn send(&mut self, out: &O) -> anyhow::Result<()> {
+        self.send_sample(out)
+    }
+
+    fn rejected(&self) -> u64 {
+        self.lost()
+    }
+}
+
 /// What one process of a row measured, written as JSON where the
 /// benchmark asked (`--result`).
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -17,9 +17,9 @@ use serde_json::{json, Value};
 
 use nbeam_benches::floor::{self, Floor};
 use nbeam_benches::output::{create_parent, default_out, write_results};
-use nbeam_benches::{cell, machine};
+use nbeam_benches::{cell, machine, ProfileArg};
 use nbeam_shared::config::{
-    profile_priority, ClockMode, ProcessConfig, RtProfile, WaitStrategy, DEFAULT_PREWAKE_US,
+    profile_priority, ClockMode, ProcessConfig, WaitStrategy, DEFAULT_PREWAKE_US,
 };
 use nbeam_shared::wait::WaitPolicy;
 use nbeam_shared::{Role, Scenario};
@@ -298,24 +298,6 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("loop_bench: {e:#}");
             ExitCode::FAILURE
-        }
-    }
-}
-
-/// `--rt-profile` on the command line.
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum ProfileArg {
-    Auto,
-    On,
-    Off,
-}
-
-impl ProfileArg {
-    fn profile(self) -> RtProfile {
-        match self {
-            ProfileArg::Auto => RtProfile::Auto,
-            ProfileArg::On => RtProfile::On,
-            ProfileArg::Off => RtProfile::Off,
         }
     }
 }

@@ -25,8 +25,8 @@ use serde_json::{json, Value};
 use nbeam_benches::output::{create_parent, default_out, workspace_dir, write_results};
 use nbeam_benches::peer::{iox, run_role, uds, RowDir};
 use nbeam_benches::{breakdown, floor};
-use nbeam_benches::{cell, machine};
-use nbeam_shared::config::{ClockMode, RtProfile};
+use nbeam_benches::{cell, machine, ProfileArg};
+use nbeam_shared::config::ClockMode;
 use nbeam_shared::node::Percentiles;
 use nbeam_shared::{Role, Scenario};
 use nbeam_supervisor::pipeline::{self, RunOptions};
@@ -81,23 +81,6 @@ struct Args {
     dir: Option<PathBuf>,
     #[arg(long, hide = true)]
     prefix: Option<String>,
-}
-
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum ProfileArg {
-    Auto,
-    On,
-    Off,
-}
-
-impl ProfileArg {
-    fn profile(self) -> RtProfile {
-        match self {
-            ProfileArg::Auto => RtProfile::Auto,
-            ProfileArg::On => RtProfile::On,
-            ProfileArg::Off => RtProfile::Off,
-        }
-    }
 }
 
 /// Where the peers' programs are, once built or installed.

@@ -10,9 +10,9 @@ use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use nbeam_loop_kernel::{Flagged, PlantLink, StageLink};
+use nbeam_loop_kernel::{ByteLink, Flagged};
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::samples::{Command, Described, Measurement, FLAG_END};
+use nbeam_shared::samples::{Described, FLAG_END};
 use nbeam_shared::Role;
 
 use crate::wire::Wire;
@@ -113,30 +113,16 @@ impl Link {
     }
 }
 
-impl PlantLink for Link {
-    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
-        self.put(m)
+impl ByteLink for Link {
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
+        self.put(value)
     }
 
-    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
         self.next_by(deadline_ns)
     }
 
-    fn rejected(&self) -> u64 {
-        self.lost
-    }
-}
-
-impl<I: Described, O: Described + Flagged> StageLink<I, O> for Link {
-    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
-        self.next_by(deadline_ns)
-    }
-
-    fn send(&mut self, out: &O) -> anyhow::Result<()> {
-        self.put(out)
-    }
-
-    fn rejected(&self) -> u64 {
+    fn lost(&self) -> u64 {
         self.lost
     }
 }

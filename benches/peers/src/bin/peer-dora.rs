@@ -11,8 +11,8 @@ use dora_node_api::dora_core::config::DataId;
 use dora_node_api::{DoraNode, Event, EventStream, MetadataParameters};
 
 use nbeam_loop_kernel::{
-    decode, input_timeout, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink,
-    ProcessResult, StageLink,
+    decode, input_timeout, run_plant, run_stage, ByteLink, ControllerStage, EstimatorStage,
+    Flagged, ProcessResult,
 };
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
@@ -90,30 +90,16 @@ impl Link {
     }
 }
 
-impl PlantLink for Link {
-    fn send(&mut self, m: &Measurement) -> anyhow::Result<()> {
-        self.put(m)
+impl ByteLink for Link {
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
+        self.put(value)
     }
 
-    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<Command>> {
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
         self.next_by(deadline_ns)
     }
 
-    fn rejected(&self) -> u64 {
-        self.rejected
-    }
-}
-
-impl<I: Described, O: Described> StageLink<I, O> for Link {
-    fn recv_until(&mut self, deadline_ns: u64) -> anyhow::Result<Option<I>> {
-        self.next_by(deadline_ns)
-    }
-
-    fn send(&mut self, out: &O) -> anyhow::Result<()> {
-        self.put(out)
-    }
-
-    fn rejected(&self) -> u64 {
+    fn lost(&self) -> u64 {
         self.rejected
     }
 }
