@@ -3,5 +3,6 @@
 pub mod alloc_count;
 pub mod domain;
 pub mod python;
+pub mod two_hosts;
 
 pub use domain::Domain;
