@@ -13,6 +13,7 @@ pub mod health;
 pub mod ipc;
 pub mod json;
 pub mod lemma;
+pub mod link;
 pub mod math;
 pub mod model;
 pub mod node;

@@ -63,6 +63,11 @@ fn under_a_hog_per_core_nothing_is_lost_and_the_summary_counts_what_the_watchdog
         assert_eq!(p["ticks"], 2000, "{profile}");
         let run_dir = std::path::PathBuf::from(s["run_dir"].as_str().expect("run_dir"));
         let truths = logged(&run_dir).truths;
+        assert!(
+            truths.len() >= 2000,
+            "{profile}: {} truths logged",
+            truths.len()
+        );
         let flagged = |bit: u32| truths.iter().filter(|t| t.flags & bit != 0).count() as u64;
         assert_eq!(
             p["deadline_misses"].as_u64(),

@@ -200,7 +200,7 @@ pub fn run_plant(
     let ts_ns = (scenario.timing.ts * 1e9).round() as u64;
     let deadline_ns = (ts_ns as f64 * scenario.pipeline.deadline_fraction).round() as u64;
     let periods = scenario.timing.steps();
-    let mut meter = Meter::new();
+    let mut meter = Meter::new(periods);
     let (cpu0, wall0) = (process_cpu_ns(), monotonic_ns());
     let t0 = wall0 + START_DELAY_NS;
     for k in 0..periods {
@@ -233,8 +233,9 @@ pub fn run_plant(
     })
 }
 
-/// Command `k` and when it arrived, if it did by `due`; earlier commands
-/// arriving late are counted and dropped.
+/// Command `k` and when it arrived, if it was in the plant's hands by
+/// `due`; commands of earlier periods, and command `k` past its deadline,
+/// are counted as late and dropped.
 fn await_command(
     link: &mut impl PlantLink,
     k: u64,
@@ -246,11 +247,18 @@ fn await_command(
         if is_probe(c.flags) {
             continue;
         }
-        meter.arrived(c.seq, at, c.seq == k);
-        if c.seq == k {
+        // One rule for every transport: on time is in the plant's hands by
+        // the deadline, whether a transport hands over what was queued
+        // before it passed or not.
+        let on_time = c.seq == k && at <= due;
+        meter.arrived(c.seq, at, on_time);
+        if on_time {
             return Ok(Some((c, at)));
         }
         meter.late_commands += 1;
+        if c.seq == k {
+            return Ok(None);
+        }
     }
     Ok(None)
 }
@@ -364,9 +372,6 @@ macro_rules! flagged {
 
 flagged!(Measurement, Estimate, Command);
 
-/// How many periods back a late command is still timed.
-const SENT_RING: usize = 4096;
-
 /// The plant's histograms and counters.
 struct Meter {
     latency: Histogram<u64>,
@@ -374,35 +379,34 @@ struct Meter {
     lateness: Histogram<u64>,
     misses: u64,
     late_commands: u64,
-    /// When measurement `k` was sent, at `k % SENT_RING`.
-    sent_ns: Box<[u64; SENT_RING]>,
-    last_sent: u64,
+    /// When measurement `k` was sent, for every period of the run (made
+    /// before the first tick, so the loop does not allocate).
+    sent_ns: Vec<u64>,
 }
 
 impl Meter {
-    fn new() -> Meter {
+    fn new(periods: u64) -> Meter {
         Meter {
             latency: ns_histogram(),
             all_latency: ns_histogram(),
             lateness: ns_histogram(),
             misses: 0,
             late_commands: 0,
-            sent_ns: Box::new([0; SENT_RING]),
-            last_sent: 0,
+            sent_ns: vec![0; periods as usize],
         }
     }
 
     fn sent(&mut self, k: u64, stamp_ns: u64) {
-        self.sent_ns[k as usize % SENT_RING] = stamp_ns;
-        self.last_sent = k;
+        self.sent_ns[k as usize] = stamp_ns;
     }
 
     /// Command `seq` arrived at `at`; `on_time` when it is this period's.
     fn arrived(&mut self, seq: u64, at: u64, on_time: bool) {
-        if seq > self.last_sent || self.last_sent - seq >= SENT_RING as u64 {
+        // Only a period already sent has a stamp (a foreign seq has none).
+        let Some(&sent) = self.sent_ns.get(seq as usize).filter(|&&s| s != 0) else {
             return;
-        }
-        let latency = at.saturating_sub(self.sent_ns[seq as usize % SENT_RING]);
+        };
+        let latency = at.saturating_sub(sent);
         self.all_latency.saturating_record(latency);
         if on_time {
             self.latency.saturating_record(latency);
@@ -455,8 +459,7 @@ mod tests {
             Ok(())
         }
 
-        /// What is queued, whatever the time: only lost and delayed
-        /// commands make misses, however the host schedules the test.
+        /// What is queued, whatever the time.
         fn recv_until(&mut self, _deadline_ns: u64) -> anyhow::Result<Option<Command>> {
             Ok(self.queue.pop_front())
         }
@@ -490,13 +493,20 @@ mod tests {
         let r = run_plant(&mut link, &s, &RtReport::default()).unwrap();
         let t = r.plant.unwrap();
         assert_eq!(t.periods, 200);
-        assert_eq!(t.deadline_misses, 3, "10 and 50 lost, 30 late");
-        assert_eq!(t.late_commands, 1, "command 30 arrives in period 31");
+        // 10 and 50 are lost and 30 comes a period late; should the host
+        // start a tick past its deadline, its command (answered at once)
+        // is late too, and counted as both.
+        assert!(t.late_commands >= 1, "command 30 arrives in period 31");
+        assert_eq!(
+            t.deadline_misses,
+            2 + t.late_commands,
+            "every miss lost or late"
+        );
         assert_eq!(t.loop_latency_us.count + t.deadline_misses, t.periods);
         assert_eq!(
             t.command_latency_us.count,
-            t.loop_latency_us.count + 1,
-            "the late command is timed too"
+            t.periods - 2,
+            "every command that came is timed, late ones too"
         );
         assert_eq!(t.tick_lateness_us.count, t.periods);
     }

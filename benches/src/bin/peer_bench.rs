@@ -14,6 +14,7 @@
 //! workspace (`benches/peers`), which this command builds when it needs them;
 //! dora's CLI comes from PyPI into `benches/peers/target/venv`.
 
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -321,8 +322,11 @@ fn spawn_dora(peers: &Peers, dir: &RowDir) -> anyhow::Result<Vec<Running>> {
 /// processes that can clean up their shared memory do.
 fn stop_all(running: &mut [Running]) {
     for r in running.iter_mut() {
-        // SAFETY: kill(2) on a child's pid.
-        unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
+        // Only a child not yet reaped: a reaped one's pid may be another's.
+        if matches!(r.child.try_wait(), Ok(None)) {
+            // SAFETY: kill(2) on the pid of a child not yet waited for.
+            unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
+        }
     }
     let until = Instant::now() + Duration::from_secs(1);
     for r in running.iter_mut() {
@@ -471,9 +475,6 @@ fn floor_row(scenario: &Scenario) -> anyhow::Result<Measured> {
 /// A child of a row: a loop process of `iceoryx2` or `uds`, or a hog.
 fn child(args: &Args, role: &str) -> anyhow::Result<()> {
     if role == "hog" {
-        // SAFETY: prctl with integer arguments: die with the benchmark,
-        // however it ends.
-        unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL, 0, 0, 0) };
         loop {
             std::hint::black_box(0u64.wrapping_add(1));
         }
@@ -519,6 +520,15 @@ impl Hogs {
             .map(|i| {
                 let mut p = Process::new(&exe);
                 p.args(["--role", "hog"]);
+                // Die with the benchmark however it ends, set before the
+                // hog runs a single instruction of its own.
+                // SAFETY: prctl is async-signal-safe.
+                unsafe {
+                    p.pre_exec(|| {
+                        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL, 0, 0, 0);
+                        Ok(())
+                    })
+                };
                 (format!("CPU hog {i}"), p)
             })
             .collect();
@@ -617,10 +627,13 @@ fn median(rows: &[Value], system: &str, rate: f64, field: &str, key: &str) -> Op
 /// round that measured it. A loop that did not has no on-time latency
 /// worth a ratio.
 fn kept_rate(rows: &[Value], system: &str, rate: f64) -> bool {
-    rows.iter()
+    let measured: Vec<&Value> = rows
+        .iter()
         .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
         .filter(|r| r["error"].is_null())
-        .all(|r| {
+        .collect();
+    !measured.is_empty()
+        && measured.iter().all(|r| {
             let on_time = r["loop_latency_us"]["count"].as_u64().unwrap_or(0);
             on_time * 2 > r["periods"].as_u64().unwrap_or(0)
         })

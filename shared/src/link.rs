@@ -1,0 +1,345 @@
+//! Samples on a link between hosts: a frame is a small header and the
+//! sample's own fixed-layout bytes, and everything that arrives is judged
+//! before it is used. A link carries bytes from a foreign machine, so a
+//! frame is accepted only if it is exactly one sample of the expected type
+//! from a build of the same ABI, every value a stage computes with is
+//! finite, and its period is new; anything else is rejected with its reason
+//! and counted, never applied.
+//!
+//! Frame: `MAGIC` (4 bytes, the sender's byte order), `ABI_VERSION` (u32),
+//! the FNV-1a hash of the sample's type name (u64), the payload length
+//! (u32), then the payload. Fields are in the sender's byte order; a host of
+//! the other order fails the magic check, which says so.
+
+use serde::{Deserialize, Serialize};
+
+use crate::abi::ABI_VERSION;
+use crate::node::Sequenced;
+use crate::samples::Described;
+
+/// "NBL1" read as a little-endian u32 by a host of the same order.
+pub const MAGIC: u32 = u32::from_le_bytes(*b"NBL1");
+
+/// Bytes before the payload.
+pub const HEADER_LEN: usize = 4 + 4 + 8 + 4;
+
+/// Why a frame was not accepted.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Rejection {
+    #[error("a frame of {len} bytes is shorter than the {HEADER_LEN}-byte header")]
+    TooShort { len: usize },
+    #[error("the frame comes from a host of the other byte order")]
+    ByteOrder,
+    #[error("not a frame of this project (magic {magic:#010x})")]
+    Magic { magic: u32 },
+    #[error(
+        "ABI version {got}, this build speaks {ABI_VERSION}: run the same release on both hosts"
+    )]
+    Abi { got: u32 },
+    #[error("a sample of another type (type hash {hash:#018x}) where {expected} was expected")]
+    ForeignType { hash: u64, expected: &'static str },
+    #[error("{sample}: payload of {got} bytes, the sample is {expected}")]
+    Length {
+        sample: &'static str,
+        expected: usize,
+        got: usize,
+    },
+    #[error("{sample} {seq}: a value is not finite")]
+    NonFinite { sample: &'static str, seq: u64 },
+    #[error("{sample} {seq}: period already passed (expected {expected} or later)")]
+    Stale {
+        sample: &'static str,
+        seq: u64,
+        expected: u64,
+    },
+}
+
+/// The FNV-1a hash of a type name: what a frame says it carries.
+pub const fn type_hash(name: &str) -> u64 {
+    let bytes = name.as_bytes();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut i = 0;
+    while i < bytes.len() {
+        h ^= bytes[i] as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        i += 1;
+    }
+    h
+}
+
+/// Replace `buf` with the frame of `sample`.
+pub fn encode<T: Described>(sample: &T, buf: &mut Vec<u8>) {
+    let payload = sample.as_bytes();
+    buf.clear();
+    buf.extend_from_slice(&MAGIC.to_ne_bytes());
+    buf.extend_from_slice(&ABI_VERSION.to_ne_bytes());
+    buf.extend_from_slice(&type_hash(T::DESC.type_name).to_ne_bytes());
+    buf.extend_from_slice(&(payload.len() as u32).to_ne_bytes());
+    buf.extend_from_slice(payload);
+}
+
+fn field<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
+    let mut out = [0; N];
+    out.copy_from_slice(&bytes[at..at + N]);
+    out
+}
+
+/// The sample of type `T` that `frame` holds, checked for its form only
+/// (header, type, length); [`Inlet::accept`] also judges its values.
+pub fn decode<T: Described>(frame: &[u8]) -> Result<T, Rejection> {
+    if frame.len() < HEADER_LEN {
+        return Err(Rejection::TooShort { len: frame.len() });
+    }
+    let magic = u32::from_ne_bytes(field(frame, 0));
+    if magic != MAGIC {
+        return Err(if magic == MAGIC.swap_bytes() {
+            Rejection::ByteOrder
+        } else {
+            Rejection::Magic { magic }
+        });
+    }
+    let abi = u32::from_ne_bytes(field(frame, 4));
+    if abi != ABI_VERSION {
+        return Err(Rejection::Abi { got: abi });
+    }
+    let hash = u64::from_ne_bytes(field(frame, 8));
+    if hash != type_hash(T::DESC.type_name) {
+        return Err(Rejection::ForeignType {
+            hash,
+            expected: T::DESC.type_name,
+        });
+    }
+    let declared = u32::from_ne_bytes(field(frame, 16)) as usize;
+    let payload = &frame[HEADER_LEN..];
+    let length_error = Rejection::Length {
+        sample: T::DESC.type_name,
+        expected: T::DESC.size,
+        got: payload.len(),
+    };
+    if declared != payload.len() {
+        return Err(length_error);
+    }
+    T::from_bytes(payload).ok_or(length_error)
+}
+
+/// Frames rejected on one inlet, by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Rejected {
+    pub malformed: u64,
+    pub foreign: u64,
+    pub non_finite: u64,
+    pub stale: u64,
+}
+
+impl Rejected {
+    pub fn total(&self) -> u64 {
+        self.malformed + self.foreign + self.non_finite + self.stale
+    }
+
+    fn count(&mut self, r: &Rejection) {
+        match r {
+            Rejection::TooShort { .. } | Rejection::Length { .. } => self.malformed += 1,
+            Rejection::ByteOrder | Rejection::Magic { .. } | Rejection::Abi { .. } => {
+                self.foreign += 1
+            }
+            Rejection::ForeignType { .. } => self.foreign += 1,
+            Rejection::NonFinite { .. } => self.non_finite += 1,
+            Rejection::Stale { .. } => self.stale += 1,
+        }
+    }
+}
+
+/// One topic's receiving end of a link: the next period it expects and
+/// what it has rejected.
+#[derive(Debug, Clone, Default)]
+pub struct Inlet {
+    expected_seq: u64,
+    rejected: Rejected,
+}
+
+impl Inlet {
+    pub fn new() -> Inlet {
+        Inlet::default()
+    }
+
+    /// The sample `frame` holds if it is one to use: of type `T`, finite,
+    /// and of a period not yet passed (the end marker included).
+    pub fn accept<T: Described + Sequenced>(&mut self, frame: &[u8]) -> Result<T, Rejection> {
+        let judged = decode::<T>(frame).and_then(|s| self.judge(s));
+        if let Err(r) = &judged {
+            self.rejected.count(r);
+        }
+        judged
+    }
+
+    fn judge<T: Described + Sequenced>(&mut self, s: T) -> Result<T, Rejection> {
+        let sample = T::DESC.type_name;
+        if s.seq() < self.expected_seq {
+            return Err(Rejection::Stale {
+                sample,
+                seq: s.seq(),
+                expected: self.expected_seq,
+            });
+        }
+        // The end marker carries zeros where a period's values would be.
+        if !s.is_end() && !s.finite() {
+            return Err(Rejection::NonFinite {
+                sample,
+                seq: s.seq(),
+            });
+        }
+        self.expected_seq = s.seq() + 1;
+        Ok(s)
+    }
+
+    pub fn rejected(&self) -> Rejected {
+        self.rejected
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samples::{Command, Measurement, FLAG_END};
+    use proptest::prelude::*;
+
+    fn command(seq: u64, u: f64) -> Command {
+        Command {
+            seq,
+            stamp_ns: 1_000 + seq,
+            u,
+            d_hat: 0.5,
+            s: -0.25,
+            s2: 0.125,
+            ..Command::default()
+        }
+    }
+
+    /// Whether a rejection is the one a case expects.
+    type IsRejection = fn(&Rejection) -> bool;
+
+    fn frame<T: Described>(s: &T) -> Vec<u8> {
+        let mut buf = Vec::new();
+        encode(s, &mut buf);
+        buf
+    }
+
+    #[test]
+    fn a_frame_is_its_header_and_the_samples_own_bytes() {
+        let c = command(7, 1.5);
+        let f = frame(&c);
+        assert_eq!(f.len(), HEADER_LEN + Command::DESC.size);
+        assert_eq!(&f[HEADER_LEN..], c.as_bytes());
+        assert_eq!(&f[..4], b"NBL1");
+    }
+
+    #[test]
+    fn every_form_of_wrong_frame_is_named() {
+        let good = frame(&command(1, 2.0));
+        let mut inlet = Inlet::new();
+        let cases: Vec<(Vec<u8>, IsRejection)> = vec![
+            (good[..HEADER_LEN - 1].to_vec(), |r| {
+                matches!(r, Rejection::TooShort { .. })
+            }),
+            (
+                {
+                    let mut f = good.clone();
+                    f[..4].reverse();
+                    f
+                },
+                |r| *r == Rejection::ByteOrder,
+            ),
+            (
+                {
+                    let mut f = good.clone();
+                    f[0] = b'X';
+                    f
+                },
+                |r| matches!(r, Rejection::Magic { .. }),
+            ),
+            (
+                {
+                    let mut f = good.clone();
+                    f[4..8].copy_from_slice(&(ABI_VERSION + 1).to_ne_bytes());
+                    f
+                },
+                |r| matches!(r, Rejection::Abi { .. }),
+            ),
+            (frame(&Measurement::default()), |r| {
+                matches!(r, Rejection::ForeignType { .. })
+            }),
+            (
+                {
+                    let mut f = good.clone();
+                    f.push(0);
+                    f
+                },
+                |r| matches!(r, Rejection::Length { .. }),
+            ),
+            (frame(&command(2, f64::NAN)), |r| {
+                matches!(r, Rejection::NonFinite { .. })
+            }),
+        ];
+        for (i, (bytes, is)) in cases.iter().enumerate() {
+            let r = inlet.accept::<Command>(bytes).expect_err("a wrong frame");
+            assert!(is(&r), "case {i}: {r}");
+        }
+        assert_eq!(
+            inlet.rejected(),
+            Rejected {
+                malformed: 2,
+                foreign: 4,
+                non_finite: 1,
+                stale: 0
+            }
+        );
+    }
+
+    #[test]
+    fn a_period_already_passed_is_stale_and_the_end_marker_passes_with_its_zeros() {
+        let mut inlet = Inlet::new();
+        assert!(inlet.accept::<Command>(&frame(&command(5, 1.0))).is_ok());
+        let again = inlet.accept::<Command>(&frame(&command(5, 1.0)));
+        assert!(matches!(
+            again,
+            Err(Rejection::Stale {
+                seq: 5,
+                expected: 6,
+                ..
+            })
+        ));
+        let older = inlet.accept::<Command>(&frame(&command(3, 1.0)));
+        assert!(matches!(older, Err(Rejection::Stale { .. })));
+        let end = Command {
+            seq: 9,
+            flags: FLAG_END,
+            u: f64::NAN,
+            ..Command::default()
+        };
+        assert_eq!(inlet.accept::<Command>(&frame(&end)).map(|c| c.seq), Ok(9));
+        assert_eq!(inlet.rejected().stale, 2);
+    }
+
+    proptest! {
+        /// Whatever bytes arrive, the inlet answers without panicking, and
+        /// it accepts only what is a well-formed frame of a finite command.
+        #[test]
+        fn any_bytes_are_judged_and_only_frames_of_the_type_pass(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
+            let mut inlet = Inlet::new();
+            if let Ok(c) = inlet.accept::<Command>(&bytes) {
+                prop_assert_eq!(frame(&c), bytes);
+                prop_assert!(c.u.is_finite());
+            } else {
+                prop_assert_eq!(inlet.rejected().total(), 1);
+            }
+        }
+
+        /// A finite command crosses bit for bit.
+        #[test]
+        fn a_finite_sample_crosses_bit_for_bit(seq in 0u64..u64::MAX, u in -1e6f64..1e6, d in -1e3f64..1e3) {
+            let c = Command { d_hat: d, ..command(seq, u) };
+            let got = Inlet::new().accept::<Command>(&frame(&c)).expect("accepted");
+            prop_assert_eq!(got.as_bytes(), c.as_bytes());
+        }
+    }
+}
