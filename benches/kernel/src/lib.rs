@@ -350,6 +350,40 @@ pub fn run_stage<I: Flagged, O>(
     })
 }
 
+/// Run `role`'s side of the loop on the link its function makes (only that
+/// one is made): the plant's loop, or a stage's with its step function.
+pub fn run_role<P, E, C>(
+    scenario: &Scenario,
+    rt_report: &RtReport,
+    role: Role,
+    plant: impl FnOnce() -> anyhow::Result<P>,
+    estimator: impl FnOnce() -> anyhow::Result<E>,
+    controller: impl FnOnce() -> anyhow::Result<C>,
+) -> anyhow::Result<ProcessResult>
+where
+    P: PlantLink,
+    E: StageLink<Measurement, Estimate>,
+    C: StageLink<Estimate, Command>,
+{
+    let timeout = input_timeout(scenario, role);
+    match role {
+        Role::Plant => run_plant(&mut plant()?, scenario, rt_report),
+        Role::Estimator => {
+            let mut stage = EstimatorStage::new(scenario)?;
+            run_stage(&mut estimator()?, role, timeout, rt_report, |m| {
+                stage.handle(m, monotonic_ns())
+            })
+        }
+        Role::Controller => {
+            let mut stage = ControllerStage::new(scenario)?;
+            run_stage(&mut controller()?, role, timeout, rt_report, |e| {
+                stage.handle(e, monotonic_ns())
+            })
+        }
+        Role::Logger => anyhow::bail!("the peer loop has no logger"),
+    }
+}
+
 /// A sample's flags, which carry the probe and the end marker, and when
 /// it was sent.
 pub trait Flagged {

@@ -8,11 +8,7 @@ pub mod uds;
 
 use std::path::{Path, PathBuf};
 
-use nbeam_loop_kernel::{
-    input_timeout, prepare, run_plant, run_stage, ControllerStage, EstimatorStage, PlantLink,
-    ProcessResult, StageLink,
-};
-use nbeam_shared::clock::monotonic_ns;
+use nbeam_loop_kernel::{self as kernel, prepare, PlantLink, ProcessResult, StageLink};
 use nbeam_shared::samples::{Command, Estimate, Measurement};
 use nbeam_shared::{Role, Scenario};
 
@@ -54,23 +50,14 @@ where
     C: StageLink<Estimate, Command>,
 {
     let (scenario, rt) = prepare(&dir.scenario(), role)?;
-    let timeout = input_timeout(&scenario, role);
-    let result = match role {
-        Role::Plant => run_plant(&mut plant(&scenario)?, &scenario, &rt)?,
-        Role::Estimator => {
-            let mut stage = EstimatorStage::new(&scenario)?;
-            run_stage(&mut estimator(&scenario)?, role, timeout, &rt, |m| {
-                stage.handle(m, monotonic_ns())
-            })?
-        }
-        Role::Controller => {
-            let mut stage = ControllerStage::new(&scenario)?;
-            run_stage(&mut controller(&scenario)?, role, timeout, &rt, |e| {
-                stage.handle(e, monotonic_ns())
-            })?
-        }
-        Role::Logger => anyhow::bail!("the peer loop has no logger"),
-    };
+    let result = kernel::run_role(
+        &scenario,
+        &rt,
+        role,
+        || plant(&scenario),
+        || estimator(&scenario),
+        || controller(&scenario),
+    )?;
     result.write(&dir.result(role))
 }
 

@@ -10,14 +10,10 @@ use anyhow::Context;
 use dora_node_api::dora_core::config::DataId;
 use dora_node_api::{DoraNode, Event, EventStream, MetadataParameters};
 
-use nbeam_loop_kernel::{
-    decode, input_timeout, run_plant, run_stage, ByteLink, ControllerStage, EstimatorStage,
-    Flagged, ProcessResult,
-};
+use nbeam_loop_kernel::{decode, run_role, ByteLink, Flagged, ProcessResult};
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::samples::{Command, Described, Estimate, Measurement};
-use nbeam_shared::Role;
+use nbeam_shared::samples::Described;
 
 /// A node's one output and its event stream.
 struct Link {
@@ -106,31 +102,14 @@ impl ByteLink for Link {
 
 fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
     let (scenario, rt) = args.prepare()?;
-    let timeout = input_timeout(&scenario, args.role);
-    match args.role {
-        Role::Plant => run_plant(&mut Link::open("measurement")?, &scenario, &rt),
-        Role::Estimator => {
-            let mut stage = EstimatorStage::new(&scenario)?;
-            run_stage::<Measurement, Estimate>(
-                &mut Link::open("estimate")?,
-                args.role,
-                timeout,
-                &rt,
-                |m| stage.handle(m, monotonic_ns()),
-            )
-        }
-        Role::Controller => {
-            let mut stage = ControllerStage::new(&scenario)?;
-            run_stage::<Estimate, Command>(
-                &mut Link::open("command")?,
-                args.role,
-                timeout,
-                &rt,
-                |e| stage.handle(e, monotonic_ns()),
-            )
-        }
-        Role::Logger => anyhow::bail!("the peer loop has no logger"),
-    }
+    run_role(
+        &scenario,
+        &rt,
+        args.role,
+        || Link::open("measurement"),
+        || Link::open("estimate"),
+        || Link::open("command"),
+    )
     .context("dora node")
 }
 

@@ -18,14 +18,10 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Config, Session, Wait};
 
-use nbeam_loop_kernel::{
-    decode, input_timeout, run_plant, run_stage, ByteLink, ControllerStage, EstimatorStage,
-    Flagged, ProcessResult,
-};
+use nbeam_loop_kernel::{decode, run_role, ByteLink, Flagged, ProcessResult};
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
-use nbeam_shared::samples::{Command, Described, Estimate, Measurement};
-use nbeam_shared::Role;
+use nbeam_shared::samples::Described;
 
 const MEASUREMENT: &str = "nbeam/peer/measurement";
 const ESTIMATE: &str = "nbeam/peer/estimate";
@@ -134,25 +130,14 @@ impl ByteLink for Link {
 
 fn run(args: &NodeArgs) -> anyhow::Result<ProcessResult> {
     let (scenario, rt) = args.prepare()?;
-    let timeout = input_timeout(&scenario, args.role);
-    match args.role {
-        Role::Plant => run_plant(&mut Link::open(args, COMMAND, MEASUREMENT)?, &scenario, &rt),
-        Role::Estimator => {
-            let mut stage = EstimatorStage::new(&scenario)?;
-            let mut link = Link::open(args, MEASUREMENT, ESTIMATE)?;
-            run_stage::<Measurement, Estimate>(&mut link, args.role, timeout, &rt, |m| {
-                stage.handle(m, monotonic_ns())
-            })
-        }
-        Role::Controller => {
-            let mut stage = ControllerStage::new(&scenario)?;
-            let mut link = Link::open(args, ESTIMATE, COMMAND)?;
-            run_stage::<Estimate, Command>(&mut link, args.role, timeout, &rt, |e| {
-                stage.handle(e, monotonic_ns())
-            })
-        }
-        Role::Logger => anyhow::bail!("the peer loop has no logger"),
-    }
+    run_role(
+        &scenario,
+        &rt,
+        args.role,
+        || Link::open(args, COMMAND, MEASUREMENT),
+        || Link::open(args, MEASUREMENT, ESTIMATE),
+        || Link::open(args, ESTIMATE, COMMAND),
+    )
     .context("zenoh peer")
 }
 
