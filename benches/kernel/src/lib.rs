@@ -173,12 +173,6 @@ pub fn input_timeout(scenario: &Scenario, role: Role) -> Duration {
     Duration::from_secs_f64(scenario.settings(role).input_timeout_s)
 }
 
-/// A sample from bytes that must be exactly one `T`; `None` is counted by
-/// the caller as rejected.
-pub fn decode<T: Described>(bytes: &[u8]) -> Option<T> {
-    T::from_bytes(bytes)
-}
-
 fn is_probe(flags: u32) -> bool {
     flags & FLAG_PROBE != 0
 }

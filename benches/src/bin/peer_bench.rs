@@ -16,28 +16,26 @@
 
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command as Process, ExitCode, Stdio};
+use std::process::{Command as Process, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
-use serde_json::{json, Value};
+use serde_json::json;
 
 use nbeam_benches::output::{create_parent, default_out, workspace_dir, write_results};
-use nbeam_benches::peer::{iox, run_role, uds, RowDir};
+use nbeam_benches::peer::process::{children_cpu_s, start, start_all, stop_all, Running};
+use nbeam_benches::peer::table::{print_measured, print_row, ratios, row_json, Measured};
+use nbeam_benches::peer::{iox, run_role, uds, RowDir, SYSTEMS};
 use nbeam_benches::{breakdown, floor};
-use nbeam_benches::{cell, machine, ProfileArg};
+use nbeam_benches::{machine, ProfileArg};
 use nbeam_shared::config::ClockMode;
-use nbeam_shared::node::Percentiles;
 use nbeam_shared::{Role, Scenario};
 use nbeam_supervisor::pipeline::{self, RunOptions};
 use nbeam_supervisor::scenarios;
 
 /// The roles of a loop's processes.
 const LOOP_ROLES: [Role; 3] = [Role::Plant, Role::Estimator, Role::Controller];
-
-/// The systems, in the order a round runs them.
-const SYSTEMS: [&str; 6] = ["nbeam", "iceoryx2", "dora", "zenoh", "uds", "floor"];
 
 /// dora's CLI, the version of the node API the peers' nodes build with.
 const DORA_CLI: &str = "dora-rs-cli==1.1.0";
@@ -164,34 +162,6 @@ fn scenario_at(args: &Args, rate: f64) -> anyhow::Result<Scenario> {
     Ok(s)
 }
 
-/// One row's measurement.
-struct Measured {
-    periods: u64,
-    latency: Option<Percentiles>,
-    /// The kernel's systems: every command, late ones included.
-    command_latency: Option<Percentiles>,
-    lateness: Percentiles,
-    misses: u64,
-    /// The loop processes' CPU over the loop, in cores.
-    cores: f64,
-    /// Every process the row started (a framework's daemon too), start-up
-    /// included, over the row's wall time.
-    cores_all: Option<f64>,
-    rejected: u64,
-    connect_s: Option<f64>,
-    /// `nbeam` only: periods the plant's watchdog applied the safe command.
-    safe_command_periods: Option<u64>,
-    /// `nbeam` only: where one period's latency goes.
-    breakdown: Option<Value>,
-}
-
-fn percentiles(p: Option<Percentiles>) -> Value {
-    p.map_or(
-        Value::Null,
-        |p| json!({"count": p.count, "p50": p.p50, "p99": p.p99, "p999": p.p999, "max": p.max}),
-    )
-}
-
 /// Run one system at one rate in `dir`; `row` numbers the run's rows.
 fn measure(
     args: &Args,
@@ -224,35 +194,6 @@ fn measure(
         }
         other => anyhow::bail!("--systems: unknown system {other:?} (one of {SYSTEMS:?})"),
     }
-}
-
-/// A process of a row, by what it is.
-struct Running {
-    name: String,
-    child: Child,
-}
-
-fn start(name: impl Into<String>, cmd: &mut Process) -> anyhow::Result<Running> {
-    let name = name.into();
-    let child = cmd
-        .spawn()
-        .with_context(|| format!("starting {name} ({:?})", cmd.get_program()))?;
-    Ok(Running { name, child })
-}
-
-/// Start each of `cmds`; if one cannot start, stop those that did.
-fn start_all(cmds: Vec<(String, Process)>) -> anyhow::Result<Vec<Running>> {
-    let mut running = Vec::new();
-    for (name, mut cmd) in cmds {
-        match start(name, &mut cmd) {
-            Ok(r) => running.push(r),
-            Err(e) => {
-                stop_all(&mut running);
-                return Err(e);
-            }
-        }
-    }
-    Ok(running)
 }
 
 /// The three loop processes of `iceoryx2` or `uds`: this binary in a role.
@@ -316,26 +257,6 @@ fn spawn_dora(peers: &Peers, dir: &RowDir) -> anyhow::Result<Vec<Running>> {
         .current_dir(&dir.0)
         .stdout(Stdio::null());
     Ok(vec![start("dora run", &mut cmd)?])
-}
-
-/// SIGTERM, then SIGKILL to what has not ended within a second, so that
-/// processes that can clean up their shared memory do.
-fn stop_all(running: &mut [Running]) {
-    for r in running.iter_mut() {
-        // Only a child not yet reaped: a reaped one's pid may be another's.
-        if matches!(r.child.try_wait(), Ok(None)) {
-            // SAFETY: kill(2) on the pid of a child not yet waited for.
-            unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
-        }
-    }
-    let until = Instant::now() + Duration::from_secs(1);
-    for r in running.iter_mut() {
-        while Instant::now() < until && matches!(r.child.try_wait(), Ok(None)) {
-            std::thread::sleep(Duration::from_millis(10));
-        }
-        let _ = r.child.kill();
-        let _ = r.child.wait();
-    }
 }
 
 /// Three loopback ports free at the moment of asking.
@@ -542,130 +463,6 @@ impl Drop for Hogs {
     }
 }
 
-/// CPU time of every child this process has waited for, s.
-fn children_cpu_s() -> f64 {
-    // SAFETY: getrusage writes one rusage.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
-    let s = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 / 1e6;
-    s(u.ru_utime) + s(u.ru_stime)
-}
-
-/// The table's line.
-fn print_row(c: [&str; 12]) {
-    println!(
-        "{:>6} {:>9} {:>2} | {:>8} {:>8} {:>8} {:>8} | {:>8} | {:>8} {:>7} | {:>7} {:>5}",
-        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11]
-    );
-}
-
-/// How a system's processes wait: every plant starts its tick with the
-/// plant role's hybrid wait; what differs is how inputs are awaited.
-fn wait_of(system: &str) -> &'static str {
-    match system {
-        "nbeam" | "iceoryx2" => "the pipeline's: hybrid (sleep to 60 µs before the input is due, poll up to 250 µs, then block on the event); a polling logger beside nbeam",
-        "floor" => "hybrid tick, no inputs",
-        _ => "hybrid tick; inputs by a blocking receive with a deadline",
-    }
-}
-
-fn row_json(args: &Args, system: &str, rate: f64, round: u32, m: &Measured) -> Value {
-    json!({
-        "system": system,
-        "rate": rate,
-        "round": round,
-        "wait": wait_of(system),
-        "duration_s": args.duration,
-        "periods": m.periods,
-        "rt_profile": args.rt_profile.profile().as_str(),
-        "rt_profile_on": args.rt_profile.profile().enabled(),
-        "hogs": args.hogs,
-        "loop_latency_us": percentiles(m.latency),
-        "command_latency_us": percentiles(m.command_latency),
-        "tick_lateness_us": percentiles(Some(m.lateness)),
-        "deadline_misses": m.misses,
-        "cores": m.cores,
-        "cores_all": m.cores_all,
-        "rejected_or_lost": m.rejected,
-        "connect_s": m.connect_s,
-        "safe_command_periods": m.safe_command_periods,
-        "breakdown": m.breakdown,
-    })
-}
-
-fn print_measured(system: &str, rate: f64, round: u32, m: &Measured) {
-    let l = percentiles(m.latency);
-    let late = percentiles(Some(m.lateness));
-    print_row([
-        &rate.to_string(),
-        system,
-        &round.to_string(),
-        &cell(&l["p50"], 1),
-        &cell(&l["p99"], 1),
-        &cell(&l["p999"], 1),
-        &cell(&l["max"], 0),
-        &cell(&percentiles(m.command_latency)["p50"], 1),
-        &cell(&late["p99"], 1),
-        &cell(&late["max"], 0),
-        &m.misses.to_string(),
-        &format!("{:.2}", m.cores),
-    ]);
-}
-
-/// The median over rounds of `field.key` of `system`'s rows at `rate`.
-fn median(rows: &[Value], system: &str, rate: f64, field: &str, key: &str) -> Option<f64> {
-    let mut v: Vec<f64> = rows
-        .iter()
-        .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
-        .filter_map(|r| r[field][key].as_f64())
-        .collect();
-    v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
-}
-
-/// Whether `system` kept `rate`: most of its commands on time in every
-/// round that measured it. A loop that did not has no on-time latency
-/// worth a ratio.
-fn kept_rate(rows: &[Value], system: &str, rate: f64) -> bool {
-    let measured: Vec<&Value> = rows
-        .iter()
-        .filter(|r| r["system"] == system && r["rate"].as_f64() == Some(rate))
-        .filter(|r| r["error"].is_null())
-        .collect();
-    !measured.is_empty()
-        && measured.iter().all(|r| {
-            let on_time = r["loop_latency_us"]["count"].as_u64().unwrap_or(0);
-            on_time * 2 > r["periods"].as_u64().unwrap_or(0)
-        })
-}
-
-/// Ours over each other system, per rate, on the medians over rounds.
-fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
-    let mut out = Vec::new();
-    for &rate in rates {
-        for other in SYSTEMS.iter().filter(|s| !matches!(**s, "nbeam" | "floor")) {
-            let r = |key: &str| {
-                let ours = median(rows, "nbeam", rate, "loop_latency_us", key)?;
-                let theirs = median(rows, other, rate, "loop_latency_us", key)?;
-                Some(ours / theirs)
-            };
-            if let Some(late) = ["nbeam", other]
-                .into_iter()
-                .find(|s| !kept_rate(rows, s, rate))
-            {
-                println!("{rate:>6} ours/{other:<9} – ({late} had most commands late: no on-time latency to compare)");
-                out.push(json!({"rate": rate, "system": other, "p50": null, "p99": null, "kept_rate": false}));
-                continue;
-            }
-            if let (Some(p50), Some(p99)) = (r("p50"), r("p99")) {
-                println!("{rate:>6} ours/{other:<9} p50 {p50:.2}  p99 {p99:.2}");
-                out.push(json!({"rate": rate, "system": other, "p50": p50, "p99": p99, "kept_rate": true}));
-            }
-        }
-    }
-    out
-}
-
 fn run(args: &Args) -> anyhow::Result<()> {
     for s in &args.systems {
         anyhow::ensure!(
@@ -677,6 +474,12 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let peers = prepare_peers(&args.systems)?;
     let base = std::env::temp_dir().join(format!("nbeam-peer-bench-{}", std::process::id()));
     let _hogs = Hogs::start(args.hogs)?;
+    let settings = json!({
+        "duration_s": args.duration,
+        "rt_profile": args.rt_profile.profile().as_str(),
+        "rt_profile_on": args.rt_profile.profile().enabled(),
+        "hogs": args.hogs,
+    });
     let mut rows = Vec::new();
     let mut failed = 0;
     print_row([
@@ -704,7 +507,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
                         if let Some(b) = &m.breakdown {
                             breakdown::print(b);
                         }
-                        rows.push(row_json(args, system, rate, round, &m));
+                        rows.push(row_json(&settings, system, rate, round, &m));
                         let _ = std::fs::remove_dir_all(&dir.0);
                     }
                     // A failed row is kept as such (its files too), and

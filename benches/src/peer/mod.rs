@@ -4,6 +4,8 @@
 //! started and their results gathered.
 
 pub mod iox;
+pub mod process;
+pub mod table;
 pub mod uds;
 
 use std::path::{Path, PathBuf};
@@ -11,6 +13,9 @@ use std::path::{Path, PathBuf};
 use nbeam_loop_kernel::{self as kernel, prepare, PlantLink, ProcessResult, StageLink};
 use nbeam_shared::samples::{Command, Estimate, Measurement};
 use nbeam_shared::{Role, Scenario};
+
+/// The systems, in the order a round runs them.
+pub const SYSTEMS: [&str; 6] = ["nbeam", "iceoryx2", "dora", "zenoh", "uds", "floor"];
 
 /// Where a row's processes find each other and leave their results.
 #[derive(Debug, Clone)]

@@ -54,12 +54,21 @@ impl Link {
         })
     }
 
+    /// One datagram as a `T`, `None` (counted) if it is not one.
+    fn take<T: Described>(&mut self, n: usize) -> Option<T> {
+        let value = T::decode(&self.buf[..n]).ok();
+        self.lost += u64::from(value.is_none());
+        value
+    }
+}
+
+impl ByteLink for Link {
     /// Send `value` to the next stage without blocking. While its socket is
     /// not bound yet (the row is starting) or after it has closed, the
     /// datagram is dropped, as a probe may be; on a full queue it is dropped
     /// and counted, except the end marker, which waits up to a second for
     /// room: without it the next stage would wait out its input timeout.
-    fn put<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
         use std::io::ErrorKind::{ConnectionRefused, NotFound, WouldBlock};
         value.encode(&mut self.out);
         let patience = if value.flags() & FLAG_END != 0 {
@@ -83,15 +92,8 @@ impl Link {
         Ok(())
     }
 
-    /// One datagram as a `T`, `None` (counted) if it is not one.
-    fn take<T: Described>(&mut self, n: usize) -> Option<T> {
-        let value = T::decode(&self.buf[..n]).ok();
-        self.lost += u64::from(value.is_none());
-        value
-    }
-
     /// The next `T` to arrive by `deadline_ns`.
-    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
         use std::io::ErrorKind::{TimedOut, WouldBlock};
         loop {
             let left = deadline_ns.saturating_sub(monotonic_ns());
@@ -110,16 +112,6 @@ impl Link {
                 Err(e) => anyhow::bail!("receiving on {}: {e}", self.own.display()),
             }
         }
-    }
-}
-
-impl ByteLink for Link {
-    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
-        self.put(value)
-    }
-
-    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
-        self.next_by(deadline_ns)
     }
 
     fn lost(&self) -> u64 {

@@ -10,7 +10,7 @@ use anyhow::Context;
 use dora_node_api::dora_core::config::DataId;
 use dora_node_api::{DoraNode, Event, EventStream, MetadataParameters};
 
-use nbeam_loop_kernel::{decode, run_role, ByteLink, Flagged, ProcessResult};
+use nbeam_loop_kernel::{run_role, ByteLink, Flagged, ProcessResult};
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::samples::Described;
@@ -35,7 +35,23 @@ impl Link {
         })
     }
 
-    fn put<T: Described>(&mut self, value: &T) -> anyhow::Result<()> {
+    /// What an event holds: `Some(Some(v))` a sample, `Some(None)` nothing
+    /// for this loop, `None` the end of the stream.
+    fn take<T: Described>(&mut self, event: Event) -> Option<Option<T>> {
+        match event {
+            Event::Input { data, .. } => {
+                let value = <&[u8]>::try_from(&data).ok().and_then(T::from_bytes);
+                self.rejected += u64::from(value.is_none());
+                Some(value)
+            }
+            Event::Stop(_) | Event::InputClosed { .. } => None,
+            _ => Some(None),
+        }
+    }
+}
+
+impl ByteLink for Link {
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
         let bytes = value.as_bytes();
         self.node
             .send_output_bytes(
@@ -47,26 +63,10 @@ impl Link {
             .map_err(|e| anyhow::anyhow!("sending {}: {e}", self.output))
     }
 
-    /// What an event holds: `Some(Some(v))` a sample, `Some(None)` nothing
-    /// for this loop, `None` the end of the stream.
-    fn take<T: Described>(&mut self, event: Event) -> Option<Option<T>> {
-        match event {
-            Event::Input { data, .. } => {
-                let value = <&[u8]>::try_from(&data).ok().and_then(decode::<T>);
-                self.rejected += u64::from(value.is_none());
-                Some(value)
-            }
-            Event::Stop(_) | Event::InputClosed { .. } => None,
-            _ => Some(None),
-        }
-    }
-}
-
-impl Link {
     /// The next `T` to arrive by `deadline_ns`. A timeout comes back from
     /// dora as an `Event::Error`, which `take` passes over like any event
     /// that is not an input; the deadline then ends the wait.
-    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
         loop {
             let left = deadline_ns.saturating_sub(monotonic_ns());
             if left == 0 {
@@ -83,16 +83,6 @@ impl Link {
                 ),
             }
         }
-    }
-}
-
-impl ByteLink for Link {
-    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
-        self.put(value)
-    }
-
-    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
-        self.next_by(deadline_ns)
     }
 
     fn lost(&self) -> u64 {

@@ -18,7 +18,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::Sample;
 use zenoh::{Config, Session, Wait};
 
-use nbeam_loop_kernel::{decode, run_role, ByteLink, Flagged, ProcessResult};
+use nbeam_loop_kernel::{run_role, ByteLink, Flagged, ProcessResult};
 use nbeam_peers::NodeArgs;
 use nbeam_shared::clock::monotonic_ns;
 use nbeam_shared::samples::Described;
@@ -84,7 +84,16 @@ impl Link {
         })
     }
 
-    fn put<T: Described>(&self, value: &T) -> anyhow::Result<()> {
+    /// A sample of `T`, or `None` (counted) for bytes that are not one.
+    fn take<T: Described>(&mut self, sample: Sample) -> Option<T> {
+        let value = T::from_bytes(&sample.payload().to_bytes());
+        self.rejected += u64::from(value.is_none());
+        value
+    }
+}
+
+impl ByteLink for Link {
+    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
         self.publisher
             .put(value.as_bytes())
             .wait()
@@ -92,7 +101,7 @@ impl Link {
     }
 
     /// The next `T` to arrive by `deadline_ns`.
-    fn next_by<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
+    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
         loop {
             let left = Duration::from_nanos(deadline_ns.saturating_sub(monotonic_ns()));
             let got = self
@@ -104,23 +113,6 @@ impl Link {
                 return Ok(Some(v));
             }
         }
-    }
-
-    /// A sample of `T`, or `None` (counted) for bytes that are not one.
-    fn take<T: Described>(&mut self, sample: Sample) -> Option<T> {
-        let value = decode::<T>(&sample.payload().to_bytes());
-        self.rejected += u64::from(value.is_none());
-        value
-    }
-}
-
-impl ByteLink for Link {
-    fn send_sample<T: Described + Flagged>(&mut self, value: &T) -> anyhow::Result<()> {
-        self.put(value)
-    }
-
-    fn recv_sample_until<T: Described>(&mut self, deadline_ns: u64) -> anyhow::Result<Option<T>> {
-        self.next_by(deadline_ns)
     }
 
     fn lost(&self) -> u64 {
