@@ -126,11 +126,21 @@ fn kept_rate(rows: &[Value], system: &str, rate: f64) -> bool {
         })
 }
 
+/// Whether `system` has a row at `rate` that did not fail.
+fn measured(rows: &[Value], system: &str, rate: f64) -> bool {
+    rows.iter()
+        .any(|r| r["system"] == system && r["rate"].as_f64() == Some(rate) && r["error"].is_null())
+}
+
 /// Ours over each other system, per rate, on the medians over rounds.
 pub fn ratios(rows: &[Value], rates: &[f64]) -> Vec<Value> {
     let mut out = Vec::new();
     for &rate in rates {
         for other in SYSTEMS.iter().filter(|s| !matches!(**s, "nbeam" | "floor")) {
+            // No ratio where either side was not measured at this rate.
+            if ["nbeam", other].iter().any(|s| !measured(rows, s, rate)) {
+                continue;
+            }
             let r = |key: &str| {
                 let ours = median(rows, "nbeam", rate, "loop_latency_us", key)?;
                 let theirs = median(rows, other, rate, "loop_latency_us", key)?;
