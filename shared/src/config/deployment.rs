@@ -59,6 +59,9 @@ pub struct PipelineConfig {
     /// [`RtProfile`]).
     #[serde(default)]
     pub rt_profile: RtProfile,
+    /// The leader's own host in `[hosts]`, when the run spans hosts.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 /// The measured best set of real-time options for the plant, estimator and
@@ -158,6 +161,7 @@ impl Default for PipelineConfig {
             csv: false,
             live: None,
             rt_profile: RtProfile::default(),
+            host: None,
         }
     }
 }
@@ -268,6 +272,9 @@ pub struct ProcessConfig {
     /// as dead or hung (default `pipeline.input_timeout`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input_timeout: Option<f64>,
+    /// The host in `[hosts]` this process runs on (default: the leader's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub host: Option<String>,
 }
 
 fn default_max_restarts() -> u32 {
@@ -294,6 +301,7 @@ impl Default for ProcessConfig {
             max_restarts: default_max_restarts(),
             restart_backoff: default_restart_backoff(),
             input_timeout: None,
+            host: None,
         }
     }
 }

@@ -5,6 +5,7 @@
 
 mod deployment;
 mod error;
+mod hosts;
 mod science;
 mod settings;
 mod validate;
@@ -15,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 pub use deployment::*;
 pub use error::{ConfigError, Problem};
+pub use hosts::{check_endpoint, Emulation, HostConfig, Placement, ENDPOINT_PROTOCOLS};
 pub use science::*;
 pub use settings::{default_wait, profile_priority, RestartRule, RoleSettings};
 pub use validate::Validator;
@@ -39,6 +41,9 @@ pub struct Scenario {
     pub pipeline: PipelineConfig,
     #[serde(default)]
     pub processes: ProcessesConfig,
+    /// The hosts the run spans (`[hosts.<name>]`); empty: one host.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub hosts: std::collections::BTreeMap<String, HostConfig>,
 }
 
 impl Scenario {

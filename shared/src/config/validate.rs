@@ -37,6 +37,7 @@ impl Scenario {
             }
         }
         self.validate_pipeline(&mut v);
+        self.validate_hosts(&mut v);
         v.problems
     }
 
