@@ -8,7 +8,9 @@
 //!
 //! Frame: `MAGIC` (4 bytes, the sender's byte order), `ABI_VERSION` (u32),
 //! the FNV-1a hash of the sample's type name (u64), the payload length
-//! (u32), then the payload. Fields are in the sender's byte order; a host of
+//! (u32), the dwell (u64 ns: how long the sample's period spent on the
+//! sending host since its input arrived, 0 where it begins there), then the
+//! payload. Fields are in the sender's byte order; a host of
 //! the other order fails the magic check, which says so.
 
 use serde::{Deserialize, Serialize};
@@ -21,7 +23,7 @@ use crate::samples::Described;
 pub const MAGIC: u32 = u32::from_le_bytes(*b"NBL1");
 
 /// Bytes before the payload.
-pub const HEADER_LEN: usize = 4 + 4 + 8 + 4;
+pub const HEADER_LEN: usize = 4 + 4 + 8 + 4 + 8;
 
 /// Why a frame was not accepted.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -67,14 +69,22 @@ pub const fn type_hash(name: &str) -> u64 {
     h
 }
 
+/// A sample as it crossed, with the sender's dwell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Frame<T> {
+    pub sample: T,
+    pub dwell_ns: u64,
+}
+
 /// Replace `buf` with the frame of `sample`.
-pub fn encode<T: Described>(sample: &T, buf: &mut Vec<u8>) {
+pub fn encode<T: Described>(sample: &T, dwell_ns: u64, buf: &mut Vec<u8>) {
     let payload = sample.as_bytes();
     buf.clear();
     buf.extend_from_slice(&MAGIC.to_ne_bytes());
     buf.extend_from_slice(&ABI_VERSION.to_ne_bytes());
     buf.extend_from_slice(&type_hash(T::DESC.type_name).to_ne_bytes());
     buf.extend_from_slice(&(payload.len() as u32).to_ne_bytes());
+    buf.extend_from_slice(&dwell_ns.to_ne_bytes());
     buf.extend_from_slice(payload);
 }
 
@@ -86,7 +96,7 @@ fn field<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
 
 /// The sample of type `T` that `frame` holds, checked for its form only
 /// (header, type, length); [`Inlet::accept`] also judges its values.
-pub fn decode<T: Described>(frame: &[u8]) -> Result<T, Rejection> {
+pub fn decode<T: Described>(frame: &[u8]) -> Result<Frame<T>, Rejection> {
     if frame.len() < HEADER_LEN {
         return Err(Rejection::TooShort { len: frame.len() });
     }
@@ -119,7 +129,9 @@ pub fn decode<T: Described>(frame: &[u8]) -> Result<T, Rejection> {
     if declared != payload.len() {
         return Err(length_error);
     }
-    T::from_bytes(payload).ok_or(length_error)
+    let dwell_ns = u64::from_ne_bytes(field(frame, 20));
+    let sample = T::from_bytes(payload).ok_or(length_error)?;
+    Ok(Frame { sample, dwell_ns })
 }
 
 /// Frames rejected on one inlet, by reason.
@@ -164,8 +176,16 @@ impl Inlet {
 
     /// The sample `frame` holds if it is one to use: of type `T`, finite,
     /// and of a period not yet passed (the end marker included).
-    pub fn accept<T: Described + Sequenced>(&mut self, frame: &[u8]) -> Result<T, Rejection> {
-        let judged = decode::<T>(frame).and_then(|s| self.judge(s));
+    pub fn accept<T: Described + Sequenced>(
+        &mut self,
+        frame: &[u8],
+    ) -> Result<Frame<T>, Rejection> {
+        let judged = decode::<T>(frame).and_then(|f| {
+            self.judge(f.sample).map(|sample| Frame {
+                sample,
+                dwell_ns: f.dwell_ns,
+            })
+        });
         if let Err(r) = &judged {
             self.rejected.count(r);
         }
@@ -220,7 +240,7 @@ mod tests {
 
     fn frame<T: Described>(s: &T) -> Vec<u8> {
         let mut buf = Vec::new();
-        encode(s, &mut buf);
+        encode(s, 0, &mut buf);
         buf
     }
 
@@ -316,7 +336,7 @@ mod tests {
             u: f64::NAN,
             ..Command::default()
         };
-        assert_eq!(inlet.accept::<Command>(&frame(&end)).map(|c| c.seq), Ok(9));
+        assert_eq!(inlet.accept::<Command>(&frame(&end)).map(|f| f.sample.seq), Ok(9));
         assert_eq!(inlet.rejected().stale, 2);
     }
 
@@ -326,8 +346,10 @@ mod tests {
         #[test]
         fn any_bytes_are_judged_and_only_frames_of_the_type_pass(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
             let mut inlet = Inlet::new();
-            if let Ok(c) = inlet.accept::<Command>(&bytes) {
-                prop_assert_eq!(frame(&c), bytes);
+            if let Ok(Frame { sample: c, dwell_ns }) = inlet.accept::<Command>(&bytes) {
+                let mut again = Vec::new();
+                encode(&c, dwell_ns, &mut again);
+                prop_assert_eq!(again, bytes);
                 prop_assert!(c.u.is_finite());
             } else {
                 prop_assert_eq!(inlet.rejected().total(), 1);
@@ -336,10 +358,13 @@ mod tests {
 
         /// A finite command crosses bit for bit.
         #[test]
-        fn a_finite_sample_crosses_bit_for_bit(seq in 0u64..u64::MAX, u in -1e6f64..1e6, d in -1e3f64..1e3) {
+        fn a_finite_sample_crosses_bit_for_bit(seq in 0u64..u64::MAX, u in -1e6f64..1e6, d in -1e3f64..1e3, dwell in any::<u64>()) {
             let c = Command { d_hat: d, ..command(seq, u) };
-            let got = Inlet::new().accept::<Command>(&frame(&c)).expect("accepted");
-            prop_assert_eq!(got.as_bytes(), c.as_bytes());
+            let mut buf = Vec::new();
+            encode(&c, dwell, &mut buf);
+            let got = Inlet::new().accept::<Command>(&buf).expect("accepted");
+            prop_assert_eq!(got.sample.as_bytes(), c.as_bytes());
+            prop_assert_eq!(got.dwell_ns, dwell);
         }
     }
 }
