@@ -484,8 +484,20 @@ fn inbound<T: Crossing>(
     let mut line = ctx.spec.emulation.as_ref().map(DelayLine::new);
     let mut inlet = Inlet::new();
     let mut last_seq: Option<u64> = None;
-    while !stopped(ctx) {
-        let (arrival, bytes) = match rx.recv_timeout(STOP_CHECK) {
+    loop {
+        // Once stopped, what already arrived is still delivered (the end
+        // marker among it: the link keeps order, so it came before the
+        // agent's last word), with no delay.
+        let next = if stopped(ctx) {
+            line = None;
+            match rx.try_recv() {
+                Ok(a) => Ok(a),
+                Err(_) => break,
+            }
+        } else {
+            rx.recv_timeout(STOP_CHECK)
+        };
+        let (arrival, bytes) = match next {
             Ok(a) => a,
             Err(mpsc::RecvTimeoutError::Timeout) => continue,
             Err(mpsc::RecvTimeoutError::Disconnected) => break,

@@ -14,6 +14,7 @@ pub mod ipc;
 pub mod json;
 pub mod lemma;
 pub mod link;
+pub mod link_report;
 pub mod math;
 pub mod model;
 pub mod node;

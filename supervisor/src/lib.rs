@@ -6,6 +6,7 @@ pub mod inproc;
 pub mod monte_carlo;
 pub mod node_dispatch;
 pub mod pipeline;
+pub mod remote;
 pub mod scenarios;
 pub mod spillover;
 pub mod summary;

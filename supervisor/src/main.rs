@@ -94,6 +94,13 @@ enum Command {
     /// rates and handling times, and the plant's loop, from their health
     /// reports.
     Top(top::TopArgs),
+    /// Serve as a rig's agent: listen where FILE says, and run the plant of
+    /// the runs that leaders send, one at a time (docs/hosts.md).
+    Agent {
+        /// The agent's own file (host, listen, roles, credentials).
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Run one pipeline process (the supervisor starts these itself).
     #[command(hide = true)]
     Node(node_dispatch::NodeCommand),
@@ -408,6 +415,10 @@ fn check(config: Option<PathBuf>, out: PathBuf) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
+    // A pipeline process, or a remote role's place (`remote <role>`).
+    if let Some(code) = node_dispatch::dispatch_from_env() {
+        return code;
+    }
     let cli = Cli::parse();
     let command = cli.command.unwrap_or(Command::Run {
         config: None,
@@ -481,6 +492,11 @@ fn main() -> ExitCode {
             spillover_study(&modes, placement, json, figures)
         }
         Command::Top(args) => top::run(&args),
+        Command::Agent { config } => {
+            nbeam_supervisor::remote::agent_config::AgentConfig::load(&config)
+                .map_err(anyhow::Error::from)
+                .and_then(|c| nbeam_supervisor::remote::agent::serve(&c))
+        }
         Command::Abi { what } => {
             abi(&what);
             Ok(())

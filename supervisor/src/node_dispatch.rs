@@ -47,6 +47,9 @@ pub fn dispatch_from_env() -> Option<ExitCode> {
     let mut argv = std::env::args_os();
     let exe = argv.next()?;
     let first = argv.next()?;
+    if first == crate::remote::PROXY_SUBCOMMAND {
+        return Some(run_proxy(std::iter::once(exe).chain(argv)));
+    }
     if first != "node" {
         return None;
     }
@@ -58,4 +61,23 @@ pub fn dispatch_from_env() -> Option<ExitCode> {
         }
     };
     Some(cmd.run())
+}
+
+/// `remote <role> --scenario .. --prefix .. --run-dir ..`: the role's place
+/// on the leader's host when it runs on another (`crate::remote::proxy`).
+fn run_proxy(argv: impl Iterator<Item = std::ffi::OsString>) -> ExitCode {
+    let cmd = match NodeCommand::try_parse_from(argv) {
+        Ok(c) => c,
+        Err(e) => {
+            let _ = e.print();
+            return Exit::Config.into();
+        }
+    };
+    match crate::remote::proxy::run(cmd.role, &cmd.args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("{}: {e:#}", cmd.role);
+            Exit::for_failure::<nbeam_shared::ConfigError>(&e).into()
+        }
+    }
 }

@@ -36,6 +36,7 @@ pub fn run_summary(scenario: &Scenario, mode: &str, outcome: &RunOutcome) -> Run
         prefix: None,
         stale_nodes_cleaned: None,
         restarts: None,
+        link: None,
     }
 }
 

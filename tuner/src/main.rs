@@ -369,6 +369,10 @@ fn print_summary(cli: &Cli, summary: &serde_json::Value, report: &Report) {
 }
 
 fn main() -> ExitCode {
+    // A pipeline process, or a remote role's place (`remote <role>`).
+    if let Some(code) = nbeam_supervisor::node_dispatch::dispatch_from_env() {
+        return code;
+    }
     let cli = Cli::parse();
     if cli.clock == Clock::Realtime && cli.mode == Mode::Inproc {
         Cli::command()

@@ -76,6 +76,9 @@ pub struct RunSummary {
     pub stale_nodes_cleaned: Option<u64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restarts: Option<Vec<RestartSummary>>,
+    /// Across hosts: what each side of the link counted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<nbeam_shared::link_report::LinkSummary>,
 }
 
 /// A section read as `None` when it is `null` or this version cannot read it.

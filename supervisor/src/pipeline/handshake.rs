@@ -14,7 +14,7 @@ use nbeam_shared::Role;
 use super::launch::Process;
 
 /// Port counts the handshake waits for on one service.
-struct Expect {
+pub struct Expect {
     topic: &'static str,
     publishers: usize,
     subscribers: usize,
@@ -25,7 +25,7 @@ struct Expect {
 /// subscribes to command; the estimator turns measurement into estimate; the
 /// controller estimate into command; the logger subscribes to all four, and
 /// listens to them unless it polls (the counts below include its listeners).
-const EXPECT: [Expect; 4] = [
+pub const EXPECT: [Expect; 4] = [
     Expect {
         topic: topic::MEASUREMENT,
         publishers: 1,
@@ -49,6 +49,36 @@ const EXPECT: [Expect; 4] = [
         publishers: 1,
         subscribers: 2,
         listeners: 2,
+    },
+];
+
+/// The rig's share of a run across hosts: the plant and the rig's bridge,
+/// which reads measurement and truth (with a listener each) and publishes
+/// command.
+pub const RIG: [Expect; 4] = [
+    Expect {
+        topic: topic::MEASUREMENT,
+        publishers: 1,
+        subscribers: 1,
+        listeners: 1,
+    },
+    Expect {
+        topic: topic::TRUTH,
+        publishers: 0,
+        subscribers: 1,
+        listeners: 1,
+    },
+    Expect {
+        topic: topic::ESTIMATE,
+        publishers: 0,
+        subscribers: 0,
+        listeners: 0,
+    },
+    Expect {
+        topic: topic::COMMAND,
+        publishers: 1,
+        subscribers: 1,
+        listeners: 1,
     },
 ];
 
@@ -77,6 +107,8 @@ pub struct Ports<'a> {
     pub delivery: ipc::Delivery,
     /// The logger waits on events (`event`) rather than polling.
     pub logger_listens: bool,
+    /// The ports to wait for: [`EXPECT`], or [`RIG`] on a rig.
+    pub expect: &'static [Expect; 4],
 }
 
 /// What is connected to one topic: publishers, subscribers, listeners.
@@ -90,6 +122,7 @@ pub struct Connected {
 /// What is still missing, one line per service (empty: everyone is there).
 /// `counts` follows [`EXPECT`]'s order of topics.
 fn missing(
+    expect: &[Expect; 4],
     prefix: &str,
     counts: [Connected; 4],
     logger_listens: bool,
@@ -97,8 +130,8 @@ fn missing(
 ) -> Vec<String> {
     let polling_logger = usize::from(!logger_listens);
     let mut missing = Vec::new();
-    for (e, c) in EXPECT.iter().zip(counts) {
-        let wanted = e.listeners - polling_logger;
+    for (e, c) in expect.iter().zip(counts) {
+        let wanted = e.listeners.saturating_sub(polling_logger);
         if c.publishers < e.publishers || c.subscribers < e.subscribers || c.listeners < wanted {
             missing.push(format!(
                 "{}: {}/{} publishers, {}/{} subscribers, {}/{} listeners",
@@ -135,7 +168,7 @@ impl Services {
     fn open(node: &iceoryx2::node::Node<Ipc>, ports: &Ports) -> Result<Services, ipc::IpcError> {
         let (prefix, delivery) = (ports.prefix, ports.delivery);
         let mut events = Vec::new();
-        for e in &EXPECT {
+        for e in ports.expect {
             events.push(ipc::open_event(node, prefix, e.topic)?.1);
         }
         Ok(Services {
@@ -193,29 +226,53 @@ pub fn handshake(
     timeout: Duration,
     interrupted: &dyn Fn() -> bool,
 ) -> Result<(), HandshakeError> {
-    let services = Services::open(node, ports)?;
+    let services = connected(node, ports, processes, timeout, interrupted)?;
     let control_name = ipc::service_name_of(ports.prefix, topic::CONTROL);
     let notifier = services
         .control
         .notifier_builder()
         .create()
         .map_err(|e| ipc::IpcError::new(&control_name, "create notifier", e))?;
+    notifier
+        .notify_with_custom_event_id(iceoryx2::prelude::EventId::new(ipc::control::START))
+        .map_err(|e| ipc::IpcError::new(&control_name, "notify start", e))?;
+    Ok(())
+}
+
+/// Wait until every port of `ports.expect` is connected, without starting
+/// anything: a rig's share of a run starts when its leader says.
+pub fn wait_connected(
+    node: &iceoryx2::node::Node<Ipc>,
+    ports: &Ports,
+    processes: &mut [Process],
+    timeout: Duration,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<(), HandshakeError> {
+    connected(node, ports, processes, timeout, interrupted).map(|_| ())
+}
+
+fn connected(
+    node: &iceoryx2::node::Node<Ipc>,
+    ports: &Ports,
+    processes: &mut [Process],
+    timeout: Duration,
+    interrupted: &dyn Fn() -> bool,
+) -> Result<Services, HandshakeError> {
+    let services = Services::open(node, ports)?;
     let started = Instant::now();
     loop {
         if let Some(e) = exited(processes) {
             return Err(e);
         }
         let missing = missing(
+            ports.expect,
             ports.prefix,
             services.connected(),
             ports.logger_listens,
             services.plant_listening(),
         );
         if missing.is_empty() {
-            notifier
-                .notify_with_custom_event_id(iceoryx2::prelude::EventId::new(ipc::control::START))
-                .map_err(|e| ipc::IpcError::new(&control_name, "notify start", e))?;
-            return Ok(());
+            return Ok(services);
         }
         if interrupted() {
             return Err(HandshakeError::Interrupted);
@@ -244,17 +301,17 @@ mod tests {
 
     #[test]
     fn start_waits_for_every_port_and_the_plant() {
-        assert!(missing("p", all(1, 2, 2), true, true).is_empty());
+        assert!(missing(&EXPECT, "p", all(1, 2, 2), true, true).is_empty());
         // A polling logger opens no listeners.
-        assert!(missing("p", all(1, 2, 1), false, true).is_empty());
-        let m = missing("p", all(1, 2, 1), true, true);
+        assert!(missing(&EXPECT, "p", all(1, 2, 1), false, true).is_empty());
+        let m = missing(&EXPECT, "p", all(1, 2, 1), true, true);
         assert_eq!(m.len(), 3, "{m:?}");
         assert!(m[0].starts_with("p/measurement: 1/1 publishers, 2/2 subscribers, 1/2 listeners"));
-        let m = missing("p", all(1, 2, 2), true, false);
+        let m = missing(&EXPECT, "p", all(1, 2, 2), true, false);
         assert_eq!(m, vec!["p/control: the plant is not listening".to_string()]);
         // Truth has no publisher to wait for (the plant publishes it only
         // when it simulates), but its subscriber and listener count.
-        let m = missing("p", all(0, 1, 1), true, true);
+        let m = missing(&EXPECT, "p", all(0, 1, 1), true, true);
         assert_eq!(m.len(), 3, "{m:?}");
         assert!(m.iter().all(|l| !l.starts_with("p/truth")), "{m:?}");
     }

@@ -26,6 +26,16 @@ pub struct Process {
 /// The command line of a role: from `[processes.<role>]`, or this very
 /// executable's hidden `node <role>` subcommand.
 pub fn command_line(scenario: &Scenario, role: Role) -> anyhow::Result<Vec<String>> {
+    if role == Role::Plant && scenario.spans_hosts() {
+        // The plant runs on the rig; here its place is taken by the bridge
+        // that asks the rig's agent to run it.
+        let exe = std::env::current_exe().context("locating the supervisor executable")?;
+        return Ok(vec![
+            exe.display().to_string(),
+            crate::remote::PROXY_SUBCOMMAND.to_string(),
+            role.as_str().to_string(),
+        ]);
+    }
     match scenario.settings(role).command {
         Some(command) => Ok(command),
         None => {
@@ -51,6 +61,26 @@ pub fn spawn(
     restarts: u32,
 ) -> anyhow::Result<Process> {
     let argv = command_line(scenario, role)?;
+    // The plant's bridge to a rig dies with this supervisor, and with it
+    // the leader's token the rig's agent watches.
+    let tied = role == Role::Plant && scenario.spans_hosts();
+    spawn_argv(argv, scenario, role, scenario_path, prefix, run_dir, restarts, tied)
+}
+
+/// [`spawn`] with the command line given, for a rig's agent: the process
+/// gets SIGTERM if the thread that started it dies (the agent killed), so
+/// no role outlives the agent that answers for it.
+#[allow(clippy::too_many_arguments)]
+pub fn spawn_argv(
+    argv: Vec<String>,
+    scenario: &Scenario,
+    role: Role,
+    scenario_path: &Path,
+    prefix: &str,
+    run_dir: &Path,
+    restarts: u32,
+    tied_to_parent: bool,
+) -> anyhow::Result<Process> {
     let log = run_dir.join(format!("{}.log", role.as_str()));
     let out = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
     let err = out
@@ -74,6 +104,16 @@ pub fn spawn(
         .stdout(out)
         .stderr(err)
         .process_group(0);
+    if tied_to_parent {
+        // SAFETY: prctl(PR_SET_PDEATHSIG) is async-signal-safe and touches
+        // only the child being set up.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+    }
     let child = cmd.spawn().with_context(|| {
         format!(
             "starting the {} process `{}` (processes.{}.command)",

@@ -190,6 +190,7 @@ pub fn run(scenario: &Scenario, options: &RunOptions) -> anyhow::Result<Pipeline
         prefix: &place.prefix,
         delivery: ipc::Delivery::for_mode(resolved.pipeline.mode),
         logger_listens: resolved.settings(Role::Logger).wait.strategy != WaitStrategy::Poll,
+        expect: &handshake::EXPECT,
     };
     let info = RunInfo::of(&resolved, resolved.simulated_plant());
     let run_info = match run_info::RunInfoBoard::publish(&node, &place.prefix, info) {

@@ -81,6 +81,7 @@ pub fn build(scenario: &Scenario, facts: RunFacts<'_>, watched: Watched<'_>) -> 
         prefix: Some(facts.prefix.to_string()),
         stale_nodes_cleaned: Some(facts.cleaned_nodes as u64),
         restarts: Some(watched.restarts.iter().map(restart_summary).collect()),
+        link: link_summary(run_dir),
     };
     PipelineOutcome {
         summary,
@@ -88,6 +89,24 @@ pub fn build(scenario: &Scenario, facts: RunFacts<'_>, watched: Watched<'_>) -> 
         samples_lost: pipeline.samples_lost,
         all_clean: watched.exits.len() == Role::ALL.len() && watched.exits.iter().all(Exit::clean),
     }
+}
+
+/// The link reports both sides left (`link.<host>.json`), if the run
+/// spanned hosts.
+fn link_summary(run_dir: &Path) -> Option<nbeam_shared::link_report::LinkSummary> {
+    use nbeam_shared::link_report::{LinkReport, LinkSummary};
+    let mut sides: Vec<LinkReport> = std::fs::read_dir(run_dir)
+        .ok()?
+        .flatten()
+        .filter(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            name.starts_with("link.") && name.ends_with(".json")
+        })
+        .filter_map(|e| std::fs::read_to_string(e.path()).ok())
+        .filter_map(|t| nbeam_shared::json::from_str_lenient(&t).ok())
+        .collect();
+    sides.sort_by(|a, b| a.side.cmp(&b.side));
+    (!sides.is_empty()).then(|| LinkSummary::of(sides))
 }
 
 /// The period a failure happened in, where the log says it exactly: the

@@ -1,0 +1,29 @@
+//! The loop across two hosts: the rig's long-running agent, and the
+//! process that takes the plant's place on the leader's host and bridges
+//! its topics to the rig.
+//!
+//! On the leader, `supervisor run` launches every role as on one host,
+//! except that the plant's command line is this executable's hidden
+//! `remote plant`: the [`proxy`]. It asks the rig's [`agent`] to run the
+//! plant, waits until every port on the rig is connected, then opens the
+//! plant's ports here as the bridge, so the leader's own handshake passes
+//! only once both hosts are connected. It exits with the rig's plant's
+//! status and brings its reports into the run directory; a lost agent is
+//! its failure, naming the host.
+
+pub mod admit;
+pub mod agent;
+pub mod agent_config;
+pub mod proxy;
+
+/// The hidden subcommand of the proxy (`<exe> remote plant --scenario ..`).
+pub const PROXY_SUBCOMMAND: &str = "remote";
+
+/// The run's name on the link: its service prefix with the separators of
+/// a key expression replaced.
+pub fn run_name(prefix: &str) -> String {
+    prefix.replace('/', "-")
+}
+
+/// How long either side waits for the other's answer to a request.
+pub const ANSWER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
