@@ -484,6 +484,7 @@ fn inbound<T: Crossing>(
     let mut line = ctx.spec.emulation.as_ref().map(DelayLine::new);
     let mut inlet = Inlet::new();
     let mut last_seq: Option<u64> = None;
+    let mut last_arrival: Option<u64> = None;
     loop {
         // Once stopped, what already arrived is still delivered (the end
         // marker among it: the link keeps order, so it came before the
@@ -502,6 +503,12 @@ fn inbound<T: Crossing>(
             Err(mpsc::RecvTimeoutError::Timeout) => continue,
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         };
+        if let Some(before) = last_arrival.replace(arrival) {
+            let silence = arrival.saturating_sub(before);
+            counters
+                .longest_silence_ns
+                .fetch_max(silence, Ordering::Relaxed);
+        }
         if let Some(l) = line.as_mut() {
             match l.admit(arrival) {
                 Some(release) => sleep_until(release),

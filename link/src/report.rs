@@ -2,8 +2,8 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-pub use nbeam_shared::link_report::{LinkReport, Spread, TopicCounts};
 use nbeam_shared::link::Rejected;
+pub use nbeam_shared::link_report::{LinkReport, Spread, TopicCounts};
 
 /// Counters a pump thread updates and the side reads at the end.
 #[derive(Debug, Default)]
@@ -12,6 +12,7 @@ pub struct Counters {
     pub delivered: AtomicU64,
     pub dropped_by_emulation: AtomicU64,
     pub longest_gap_periods: AtomicU64,
+    pub longest_silence_ns: AtomicU64,
 }
 
 impl Counters {
@@ -28,6 +29,7 @@ impl Counters {
             rejected,
             dropped_by_emulation: get(&self.dropped_by_emulation),
             longest_gap_periods: get(&self.longest_gap_periods),
+            longest_silence_ms: get(&self.longest_silence_ns) as f64 / 1e6,
         }
     }
 }

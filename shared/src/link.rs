@@ -336,7 +336,10 @@ mod tests {
             u: f64::NAN,
             ..Command::default()
         };
-        assert_eq!(inlet.accept::<Command>(&frame(&end)).map(|f| f.sample.seq), Ok(9));
+        assert_eq!(
+            inlet.accept::<Command>(&frame(&end)).map(|f| f.sample.seq),
+            Ok(9)
+        );
         assert_eq!(inlet.rejected().stale, 2);
     }
 

@@ -20,6 +20,11 @@ pub struct TopicCounts {
     /// The longest run of periods with no frame of this topic, once the
     /// first arrived (inbound topics).
     pub longest_gap_periods: u64,
+    /// The longest time between two frames of this topic arriving, once
+    /// the first arrived (ms): a cut link shows here even when the link
+    /// delivers every frame late.
+    #[serde(default)]
+    pub longest_silence_ms: f64,
 }
 
 /// Percentiles in µs.
@@ -131,10 +136,17 @@ mod tests {
             },
             dropped_by_emulation: dropped,
             longest_gap_periods: 0,
+            longest_silence_ms: 0.0,
         };
         let s = LinkSummary::of(vec![
-            side("rig", vec![t("measurement", 100, 0, 0, 0), t("command", 0, 95, 2, 1)]),
-            side("op", vec![t("measurement", 0, 97, 0, 0), t("command", 99, 0, 0, 0)]),
+            side(
+                "rig",
+                vec![t("measurement", 100, 0, 0, 0), t("command", 0, 95, 2, 1)],
+            ),
+            side(
+                "op",
+                vec![t("measurement", 0, 97, 0, 0), t("command", 99, 0, 0, 0)],
+            ),
         ]);
         assert_eq!(s.lost.get("measurement"), Some(&3));
         assert_eq!(s.lost.get("command"), Some(&1));

@@ -103,7 +103,10 @@ impl Scenario {
             };
             let key = format!("processes.{role}.host");
             if !self.hosts.contains_key(host) {
-                v.problem(&key, &format!("names `{host}`, which has no [hosts.{host}] section"));
+                v.problem(
+                    &key,
+                    &format!("names `{host}`, which has no [hosts.{host}] section"),
+                );
                 continue;
             }
             let leader = self.pipeline.host.as_deref();
@@ -143,7 +146,10 @@ impl Scenario {
 }
 
 fn validate_host(v: &mut Validator, name: &str, host: &HostConfig) {
-    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
     {
         v.problem(
             &format!("hosts.{name}"),
@@ -198,7 +204,11 @@ mod tests {
     use super::*;
 
     fn two_hosts() -> Scenario {
-        let mut s = Scenario::from_toml_str(include_str!("../../../configs/paper-7.2-tsmc-saturated.toml"), "7.2").expect("the paper's 7.2 scenario parses");
+        let mut s = Scenario::from_toml_str(
+            include_str!("../../../configs/paper-7.2-tsmc-saturated.toml"),
+            "7.2",
+        )
+        .expect("the paper's 7.2 scenario parses");
         s.pipeline.host = Some("operator".into());
         s.hosts.insert(
             "operator".into(),
@@ -235,7 +245,11 @@ mod tests {
 
     #[test]
     fn no_hosts_is_one_host() {
-        let s = Scenario::from_toml_str(include_str!("../../../configs/paper-7.2-tsmc-saturated.toml"), "7.2").expect("the paper's 7.2 scenario parses");
+        let s = Scenario::from_toml_str(
+            include_str!("../../../configs/paper-7.2-tsmc-saturated.toml"),
+            "7.2",
+        )
+        .expect("the paper's 7.2 scenario parses");
         assert!(!s.spans_hosts());
         assert_eq!(s.placement(), None);
     }

@@ -64,7 +64,16 @@ pub fn spawn(
     // The plant's bridge to a rig dies with this supervisor, and with it
     // the leader's token the rig's agent watches.
     let tied = role == Role::Plant && scenario.spans_hosts();
-    spawn_argv(argv, scenario, role, scenario_path, prefix, run_dir, restarts, tied)
+    spawn_argv(
+        argv,
+        scenario,
+        role,
+        scenario_path,
+        prefix,
+        run_dir,
+        restarts,
+        tied,
+    )
 }
 
 /// [`spawn`] with the command line given, for a rig's agent: the process

@@ -9,7 +9,11 @@ use super::agent_config::AgentConfig;
 
 /// The scenario to run, or why the request is refused (sent back to the
 /// leader as is).
-pub fn admit(config: &AgentConfig, busy: Option<&str>, req: &RunRequest) -> Result<Scenario, String> {
+pub fn admit(
+    config: &AgentConfig,
+    busy: Option<&str>,
+    req: &RunRequest,
+) -> Result<Scenario, String> {
     if let Some(run) = busy {
         return Err(format!(
             "the agent on host `{}` is running {run}; it runs one at a time: try again when it ends",
@@ -90,9 +94,21 @@ mod tests {
         let cases: Vec<(Option<&str>, RunRequest, &str)> = vec![
             (Some("nbeam-7.1-9"), good.clone(), "running nbeam-7.1-9"),
             (None, request("lab", "r", scenario("rig")), "not `lab`"),
-            (None, request("rig", "a/b", scenario("rig")), "not a run name"),
-            (None, request("rig", "r", "name = 1".into()), "the scenario of run r"),
-            (None, request("rig", "r", scenario("lab")), "does not place the plant"),
+            (
+                None,
+                request("rig", "a/b", scenario("rig")),
+                "not a run name",
+            ),
+            (
+                None,
+                request("rig", "r", "name = 1".into()),
+                "the scenario of run r",
+            ),
+            (
+                None,
+                request("rig", "r", scenario("lab")),
+                "does not place the plant",
+            ),
         ];
         for (busy, req, says) in cases {
             let why = admit(&c, busy, &req).expect_err("refused");

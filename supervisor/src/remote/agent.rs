@@ -136,13 +136,19 @@ fn answer(
         },
     };
     if let Answer::Refused { reason } = &reply {
-        eprintln!("agent of host `{}`: refused a request: {reason}", config.host);
+        eprintln!(
+            "agent of host `{}`: refused a request: {reason}",
+            config.host
+        );
     }
     let _ = query
         .reply(query.key_expr().clone(), proto::to_bytes(&reply))
         .wait();
     let (req, scenario) = decided.ok()?;
-    eprintln!("agent of host `{}`: run {} from `{}`", config.host, req.run, req.leader);
+    eprintln!(
+        "agent of host `{}`: run {} from `{}`",
+        config.host, req.run, req.leader
+    );
     let job = Job {
         config: config.clone(),
         session: session.clone(),
@@ -204,7 +210,10 @@ impl Job {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let mut scenario = self.scenario.clone();
         let own = self.config.role(Role::Plant).cloned().unwrap_or_default();
-        let plant = scenario.processes.plant.get_or_insert_with(Default::default);
+        let plant = scenario
+            .processes
+            .plant
+            .get_or_insert_with(Default::default);
         plant.command = own.command.clone();
         let scenario_path = dir.join("scenario.toml");
         std::fs::write(&scenario_path, scenario.to_toml_string())
@@ -373,7 +382,8 @@ fn write_report(dir: &Path, report: &LinkReport) {
 
 /// The leader's liveliness token, as the agent sees it.
 struct LeaderWatch {
-    subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    subscriber:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     seen: std::cell::Cell<bool>,
     gone: std::cell::Cell<bool>,
     since: Instant,

@@ -112,7 +112,10 @@ impl AgentConfig {
             problem("lease_ms", "must be in 100..=60000".into());
         }
         if self.roles.is_empty() {
-            problem("roles", "must list the roles this agent runs ([roles.plant])".into());
+            problem(
+                "roles",
+                "must list the roles this agent runs ([roles.plant])".into(),
+            );
         }
         for (name, role) in &self.roles {
             if !AGENT_ROLES.iter().any(|r| r.as_str() == name) {

@@ -153,9 +153,12 @@ fn request(link: &Link, host: &HostConfig, scenario: &Scenario) -> anyhow::Resul
             link.leader
         );
     };
-    let sample = reply
-        .result()
-        .map_err(|e| anyhow!("host `{}`: the agent answered with an error: {e:?}", link.rig))?;
+    let sample = reply.result().map_err(|e| {
+        anyhow!(
+            "host `{}`: the agent answered with an error: {e:?}",
+            link.rig
+        )
+    })?;
     match proto::parse::<Answer>(&sample.payload().to_bytes()) {
         Ok(Answer::Accepted) => Ok(()),
         Ok(Answer::Refused { reason }) => bail!("host `{}` refused the run: {reason}", link.rig),
