@@ -3,10 +3,12 @@
 //! pipeline at several rates and wait strategies), `transport_bench` (a
 //! three-hop chain over iceoryx2 and over Unix datagram sockets) and
 //! `peer_bench` (the same loop on this pipeline, bare iceoryx2, dora-rs,
-//! Zenoh and Unix sockets, beside the machine's floor).
+//! Zenoh and Unix sockets, beside the machine's floor) and `link_bench`
+//! (the loop across two hosts over Zenoh, and the delay study).
 
 pub mod breakdown;
 pub mod floor;
+pub mod link;
 pub mod output;
 pub mod peer;
 pub mod wire;

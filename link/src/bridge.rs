@@ -181,6 +181,11 @@ struct Pump {
     thread: JoinHandle<PumpEnd>,
 }
 
+/// How a pump says its ports are open (or why not).
+type ReadyFn = dyn Fn(Result<(), String>);
+/// A pump's body.
+type PumpFn = Box<dyn FnOnce(&Ctx, &Counters, &ReadyFn) -> PumpEnd + Send>;
+
 /// A running bridge.
 pub struct Bridge {
     spec: BridgeSpec,
@@ -209,10 +214,7 @@ impl Bridge {
         });
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         let mut pumps = Vec::new();
-        let mut spawn = |topic: &'static str,
-                         f: Box<
-            dyn FnOnce(&Ctx, &Counters, &dyn Fn(Result<(), String>)) -> PumpEnd + Send,
-        >| {
+        let mut spawn = |topic: &'static str, f: PumpFn| {
             let counters = Arc::new(Counters::default());
             let (c, k, tx) = (ctx.clone(), counters.clone(), ready_tx.clone());
             let thread = std::thread::Builder::new()
@@ -233,42 +235,18 @@ impl Bridge {
         };
         let spawned = match spec.side {
             Side::Rig => [
-                spawn(
-                    topic::MEASUREMENT,
-                    Box::new(|c, k, r| outbound::<Measurement>(c, k, r)),
-                ),
-                spawn(
-                    topic::TRUTH,
-                    Box::new(|c, k, r| outbound::<PlantTruth>(c, k, r)),
-                ),
-                spawn(
-                    topic::STATUS,
-                    Box::new(|c, k, r| outbound::<PlantStatus>(c, k, r)),
-                ),
-                spawn(
-                    topic::COMMAND,
-                    Box::new(|c, k, r| inbound::<Command>(c, k, r)),
-                ),
-                spawn(topic::CONTROL, Box::new(|c, k, r| control_in(c, k, r))),
+                spawn(topic::MEASUREMENT, Box::new(outbound::<Measurement>)),
+                spawn(topic::TRUTH, Box::new(outbound::<PlantTruth>)),
+                spawn(topic::STATUS, Box::new(outbound::<PlantStatus>)),
+                spawn(topic::COMMAND, Box::new(inbound::<Command>)),
+                spawn(topic::CONTROL, Box::new(control_in)),
             ],
             Side::Leader => [
-                spawn(
-                    topic::MEASUREMENT,
-                    Box::new(|c, k, r| inbound::<Measurement>(c, k, r)),
-                ),
-                spawn(
-                    topic::TRUTH,
-                    Box::new(|c, k, r| inbound::<PlantTruth>(c, k, r)),
-                ),
-                spawn(
-                    topic::STATUS,
-                    Box::new(|c, k, r| inbound::<PlantStatus>(c, k, r)),
-                ),
-                spawn(
-                    topic::COMMAND,
-                    Box::new(|c, k, r| outbound::<Command>(c, k, r)),
-                ),
-                spawn(topic::CONTROL, Box::new(|c, k, r| control_out(c, k, r))),
+                spawn(topic::MEASUREMENT, Box::new(inbound::<Measurement>)),
+                spawn(topic::TRUTH, Box::new(inbound::<PlantTruth>)),
+                spawn(topic::STATUS, Box::new(inbound::<PlantStatus>)),
+                spawn(topic::COMMAND, Box::new(outbound::<Command>)),
+                spawn(topic::CONTROL, Box::new(control_out)),
             ],
         };
         drop(ready_tx);
@@ -335,11 +313,7 @@ fn stopped(ctx: &Ctx) -> bool {
 }
 
 /// iceoryx2 → link for one topic.
-fn outbound<T: Crossing>(
-    ctx: &Ctx,
-    counters: &Counters,
-    ready: &dyn Fn(Result<(), String>),
-) -> PumpEnd {
+fn outbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
     let mut end = PumpEnd::default();
     let key = keys::topic(&ctx.spec.run, T::TOPIC);
     let opened = (|| {
@@ -449,11 +423,7 @@ fn sleep_until(release_ns: u64) {
 }
 
 /// link → iceoryx2 for one topic.
-fn inbound<T: Crossing>(
-    ctx: &Ctx,
-    counters: &Counters,
-    ready: &dyn Fn(Result<(), String>),
-) -> PumpEnd {
+fn inbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
     let mut end = PumpEnd::default();
     let opened = (|| {
         let node = ipc::node(format!("link-in-{}", T::TOPIC)).map_err(|e| e.to_string())?;
@@ -566,7 +536,7 @@ fn record(h: Option<&mut Histogram<u64>>, ns: u64) {
 }
 
 /// Leader: the supervisor's start and stop events go to the rig.
-fn control_out(ctx: &Ctx, counters: &Counters, ready: &dyn Fn(Result<(), String>)) -> PumpEnd {
+fn control_out(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
     let mut end = PumpEnd::default();
     let key = keys::topic(&ctx.spec.run, topic::CONTROL);
     let opened = (|| {
@@ -617,7 +587,7 @@ fn control_out(ctx: &Ctx, counters: &Counters, ready: &dyn Fn(Result<(), String>
 }
 
 /// Rig: the leader's start and stop events, passed to the plant.
-fn control_in(ctx: &Ctx, counters: &Counters, ready: &dyn Fn(Result<(), String>)) -> PumpEnd {
+fn control_in(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
     let mut end = PumpEnd::default();
     let name = ipc::service_name_of(&ctx.spec.prefix, topic::CONTROL);
     let opened = (|| {

@@ -404,7 +404,7 @@ fn a_lost_agent_ends_the_run_naming_the_host_and_a_lost_leader_has_the_agent_sto
 
     // The leader killed mid-run, every process of its side.
     pair.start_agent();
-    let _leader = pair.leader(&scenario, "5").spawn().expect("leader");
+    let mut leader = pair.leader(&scenario, "5").spawn().expect("leader");
     let t0 = Instant::now();
     let plant = loop {
         if let Some(&p) = pair
@@ -425,6 +425,7 @@ fn a_lost_agent_ends_the_run_naming_the_host_and_a_lost_leader_has_the_agent_sto
         common::faults::signal(p, libc::SIGKILL);
     }
     let killed = Instant::now();
+    let _ = leader.wait();
     while Path::new(&format!("/proc/{plant}")).exists()
         && killed.elapsed() < Duration::from_secs(10)
     {

@@ -65,6 +65,10 @@ fn run_files(run_dir: &Path, host: &str) -> Vec<RunFile> {
 /// Serve until SIGINT or SIGTERM.
 pub fn serve(config: &AgentConfig) -> anyhow::Result<()> {
     ipc::quiet_logging();
+    super::apply_link_realtime(
+        config.rt_profile,
+        &format!("agent of host `{}`", config.host),
+    );
     let spec = SessionSpec {
         listen: config.listen.clone(),
         connect: Vec::new(),

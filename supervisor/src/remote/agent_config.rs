@@ -27,6 +27,13 @@ pub struct AgentConfig {
     /// Milliseconds of silence after which a leader is declared gone.
     #[serde(default = "default_lease_ms")]
     pub lease_ms: u64,
+    /// The plant's real-time profile for the agent itself (SCHED_FIFO 50,
+    /// locked memory, a 0 µs wake-up latency request, 1 µs timer slack),
+    /// applied before its Zenoh session starts so that every link thread
+    /// inherits it: a rig runs one loop, and its link is on that loop's
+    /// path. Default `auto`: on as root.
+    #[serde(default)]
+    pub rt_profile: nbeam_shared::config::RtProfile,
     /// The roles this agent runs, each with its own command line.
     pub roles: BTreeMap<String, AgentRole>,
 }

@@ -27,3 +27,32 @@ pub fn run_name(prefix: &str) -> String {
 
 /// How long either side waits for the other's answer to a request.
 pub const ANSWER_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// The real-time options of a side's link (the agent, the proxy): the
+/// plant's priority, so the link threads, which Zenoh starts from the
+/// thread that opens the session, are not preempted by the loop's stages
+/// they serve; `None` when the profile is off.
+pub fn link_realtime(
+    profile: nbeam_shared::config::RtProfile,
+) -> Option<nbeam_shared::config::ProcessConfig> {
+    profile
+        .enabled()
+        .then(|| nbeam_shared::config::ProcessConfig {
+            fifo_priority: nbeam_shared::config::profile_priority(nbeam_shared::Role::Plant),
+            mlockall: true,
+            cpu_dma_latency_us: Some(0),
+            timer_slack_ns: Some(1000),
+            ..Default::default()
+        })
+}
+
+/// Apply [`link_realtime`] to the calling thread (and what it starts),
+/// saying what was refused.
+pub fn apply_link_realtime(profile: nbeam_shared::config::RtProfile, who: &str) {
+    let cfg = link_realtime(profile);
+    let report = nbeam_shared::rt::apply(cfg.as_ref());
+    let refused = report.refused();
+    if !refused.is_empty() {
+        eprintln!("{who}: real-time options refused: {}", refused.join("; "));
+    }
+}

@@ -208,6 +208,9 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<ExitCode> {
     }
     ipc::quiet_logging();
     let scenario = load_scenario(args)?;
+    if scenario.pipeline.mode == ClockMode::Realtime {
+        super::apply_link_realtime(scenario.pipeline.rt_profile, "plant (the link to the rig)");
+    }
     let node = ipc::node("link-leader")?;
     let (mut link, host) = open(&scenario, args)?;
     request(&link, &host, &scenario)?;
