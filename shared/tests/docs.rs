@@ -16,6 +16,12 @@ const BASE: &str = "configs/paper-7.3-adaptive.toml";
 /// The reference writes the per-role process keys once, with this placeholder.
 const ROLE: &str = "<role>";
 const ROLES: [&str; 4] = ["plant", "estimator", "controller", "logger"];
+/// The reference writes the per-host keys once, with this placeholder; the
+/// examples name this host.
+const HOST: &str = "<name>";
+const EXAMPLE_HOST: &str = "rig";
+/// Tables keyed by names the user chooses, not by fields.
+const NAMED_TABLES: [&str; 1] = ["hosts"];
 /// A key no version of the parser may accept.
 const BOGUS: &str = "zz_not_a_key";
 
@@ -112,6 +118,8 @@ fn reference_rows() -> Vec<Row> {
 
 /// A documented key with the role placeholder replaced by each role.
 fn expand(key: &str) -> Vec<String> {
+    let key = key.replace(HOST, EXAMPLE_HOST);
+    let key = key.as_str();
     if key.contains(ROLE) {
         ROLES.iter().map(|r| key.replace(ROLE, r)).collect()
     } else {
@@ -317,7 +325,13 @@ fn every_key_in_the_reference_is_accepted_with_its_example() {
         }
     }
     for (table_path, keys) in groups {
+        // A placement names a host, so every document has the example's.
         let mut doc = base();
+        set(
+            &mut doc,
+            &format!("hosts.{EXAMPLE_HOST}.listen"),
+            toml_value("[\"tcp/10.77.0.1:7447\"]"),
+        );
         for (key, value) in &keys {
             set(&mut doc, key, value.clone());
         }
@@ -377,6 +391,7 @@ fn every_key_the_parser_accepts_is_in_the_reference() {
     };
     let missing: Vec<String> = tables
         .iter()
+        .filter(|t| !NAMED_TABLES.contains(&t.as_str()))
         .flat_map(|t| accepted_fields(t))
         .filter(|k| !is_documented(k))
         .collect();

@@ -45,6 +45,7 @@ pub fn draw(path: &Path, traces: &[Trace], band: f64) -> anyhow::Result<()> {
         .configure_mesh()
         .x_desc("t (s)")
         .y_desc("|x1|")
+        .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()
         .map_err(|e| anyhow!("{e}"))?;
     chart

@@ -112,3 +112,113 @@ pub fn ping(connect: &str, count: u64, period: Duration) -> anyhow::Result<Value
         "round_trip_us": {"p50": us(0.5), "p99": us(0.99), "p999": us(0.999), "max": h.max() as f64 / 1000.0},
     }))
 }
+
+/// The services of the iceoryx2 ping-pong the tunnel carries.
+const IOX_PING: &str = "nbeam-bench/ping";
+const IOX_PONG: &str = "nbeam-bench/pong";
+/// Between looks at a subscriber: the tunnel polls too.
+const IOX_POLL: Duration = Duration::from_micros(20);
+
+type IoxPort<T> = (
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<nbeam_shared::ipc::Ipc, T, ()>,
+);
+
+fn iox_service(
+    node: &iceoryx2::node::Node<nbeam_shared::ipc::Ipc>,
+    name: &str,
+) -> anyhow::Result<IoxPort<nbeam_shared::samples::Command>> {
+    use iceoryx2::prelude::*;
+    let service_name = ServiceName::new(name).map_err(|e| anyhow!("{name}: {e:?}"))?;
+    let service = node
+        .service_builder(&service_name)
+        .publish_subscribe::<nbeam_shared::samples::Command>()
+        .open_or_create()
+        .map_err(|e| anyhow!("{name}: {e:?}"))?;
+    Ok((service,))
+}
+
+/// Answer every iceoryx2 ping (a command sample) with the same sample.
+pub fn iox_pong() -> anyhow::Result<()> {
+    let node = nbeam_shared::ipc::node("bench-pong")?;
+    let (ping,) = iox_service(&node, IOX_PING)?;
+    let (pong,) = iox_service(&node, IOX_PONG)?;
+    let sub = ping
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let publisher = pong
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    loop {
+        while let Some(s) = sub.receive().map_err(|e| anyhow!("{e:?}"))? {
+            publisher.send_copy(*s).map_err(|e| anyhow!("{e:?}"))?;
+        }
+        std::thread::sleep(IOX_POLL);
+    }
+}
+
+/// `count` iceoryx2 pings one a millisecond; their round trips as JSON.
+pub fn iox_ping(count: u64) -> anyhow::Result<Value> {
+    let node = nbeam_shared::ipc::node("bench-ping")?;
+    let (ping,) = iox_service(&node, IOX_PING)?;
+    let (pong,) = iox_service(&node, IOX_PONG)?;
+    let publisher = ping
+        .publisher_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let sub = pong
+        .subscriber_builder()
+        .create()
+        .map_err(|e| anyhow!("{e:?}"))?;
+    let answer = |seq: u64, deadline: Instant| -> anyhow::Result<bool> {
+        while Instant::now() < deadline {
+            while let Some(s) = sub.receive().map_err(|e| anyhow!("{e:?}"))? {
+                if s.seq == seq {
+                    return Ok(true);
+                }
+            }
+            std::thread::sleep(IOX_POLL);
+        }
+        Ok(false)
+    };
+    let sample = |seq| nbeam_shared::samples::Command {
+        seq,
+        ..Default::default()
+    };
+    // Until the tunnels have found each other's services.
+    let t0 = Instant::now();
+    loop {
+        publisher
+            .send_copy(sample(u64::MAX))
+            .map_err(|e| anyhow!("{e:?}"))?;
+        if answer(u64::MAX, Instant::now() + Duration::from_millis(200))? {
+            break;
+        }
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no iceoryx2 pong within 20 s"
+        );
+    }
+    let mut h = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
+        .context("histogram")?;
+    let mut back = 0;
+    for i in 0..count {
+        let sent = monotonic_ns();
+        publisher
+            .send_copy(sample(i))
+            .map_err(|e| anyhow!("{e:?}"))?;
+        if answer(i, Instant::now() + Duration::from_millis(100))? {
+            let _ = h.record((monotonic_ns() - sent).max(1));
+            back += 1;
+        }
+        let left = (sent + 1_000_000).saturating_sub(monotonic_ns());
+        std::thread::sleep(Duration::from_nanos(left));
+    }
+    let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
+    Ok(json!({
+        "sent": count,
+        "back": back,
+        "round_trip_us": {"p50": us(0.5), "p99": us(0.99), "p999": us(0.999), "max": h.max() as f64 / 1000.0},
+    }))
+}
