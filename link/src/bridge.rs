@@ -62,6 +62,9 @@ pub struct BridgeSpec {
     pub emulation: Option<Emulation>,
 }
 
+/// How long a pump may take to open its ports.
+const OPEN_TIMEOUT: Duration = Duration::from_secs(10);
+
 /// How often a blocked pump looks at the stop flag.
 const STOP_CHECK: Duration = Duration::from_millis(20);
 
@@ -258,17 +261,27 @@ impl Bridge {
         };
         if let Some(Err(e)) = spawned.into_iter().find(Result::is_err) {
             bridge.stop();
-            return Err(LinkError::zenoh("starting a bridge thread", "", e));
+            return Err(LinkError::zenoh(
+                "starting a bridge thread",
+                &ctx.spec.run,
+                e,
+            ));
         }
         for _ in 0..bridge.pumps.len() {
-            match ready_rx.recv() {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => {
-                    bridge.stop();
-                    return Err(LinkError::zenoh("opening the bridge", &ctx.spec.run, e));
-                }
-                Err(_) => break,
-            }
+            let failed = match ready_rx.recv_timeout(OPEN_TIMEOUT) {
+                Ok(Ok(())) => continue,
+                Ok(Err(e)) => e,
+                Err(_) => format!(
+                    "a pump did not open its ports within {} s",
+                    OPEN_TIMEOUT.as_secs()
+                ),
+            };
+            bridge.stop();
+            return Err(LinkError::zenoh(
+                "opening the bridge",
+                &ctx.spec.run,
+                failed,
+            ));
         }
         Ok(bridge)
     }
@@ -282,14 +295,15 @@ impl Bridge {
     }
 
     /// Stop every pump and report what crossed.
-    pub fn stop(self) -> LinkReport {
+    pub fn stop(mut self) -> LinkReport {
         self.stop.store(true, Ordering::Relaxed);
+        let pumps = std::mem::take(&mut self.pumps);
         let mut report = LinkReport {
             host: self.spec.host.clone(),
             side: self.spec.side.as_str().to_string(),
             ..LinkReport::default()
         };
-        for p in self.pumps {
+        for p in pumps {
             let end = p.thread.join().unwrap_or_else(|_| PumpEnd {
                 error: Some("the pump thread panicked".into()),
                 ..PumpEnd::default()
@@ -305,6 +319,14 @@ impl Bridge {
             }
         }
         report
+    }
+}
+
+impl Drop for Bridge {
+    /// A bridge dropped without `stop` (an early return) still ends its
+    /// pumps; they notice within `STOP_CHECK`.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
     }
 }
 
@@ -346,7 +368,9 @@ fn outbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pum
         end.dwell = Some(histogram());
     }
     let mut buf = Vec::with_capacity(64 + T::DESC.size);
-    while !stopped(ctx) {
+    loop {
+        // Once stopped, what is still waiting goes out before the pump ends.
+        let last = stopped(ctx);
         loop {
             let sample = match inlet.try_receive() {
                 Ok(Some(s)) => s,
@@ -378,12 +402,30 @@ fn outbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pum
             }
             Counters::add(&counters.sent, 1);
         }
-        if let Err(e) = ipc::wait_one(inlet.listener(), STOP_CHECK) {
-            end.error = Some(e.to_string());
+        if last {
+            return end;
+        }
+        if let Err(e) = wait_listener(inlet.listener(), STOP_CHECK, |_| {}) {
+            end.error = Some(e);
             return end;
         }
     }
-    end
+}
+
+/// Block on a listener for at most `timeout`, handing each event id to
+/// `on_event`. Unlike `ipc::wait_events` it leaves the process's
+/// termination flag alone (reading it clears it): a bridge's threads stop
+/// on their own flag, and the signal stays for the thread that owns it.
+fn wait_listener(
+    listener: &iceoryx2::port::listener::Listener<ipc::Ipc>,
+    timeout: Duration,
+    mut on_event: impl FnMut(usize),
+) -> Result<(), String> {
+    use iceoryx2::port::listener::ListenerWaitError;
+    match listener.timed_wait(|e| on_event(e.id.as_value()), timeout) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(format!("listener wait: {e:?}")),
+    }
 }
 
 fn delivery_of<T: Crossing>(ctx: &Ctx) -> ipc::Delivery {
@@ -396,29 +438,43 @@ fn delivery_of<T: Crossing>(ctx: &Ctx) -> ipc::Delivery {
 
 type Arrival = (u64, Vec<u8>);
 
+/// Frames an inbound topic holds before it drops (and counts) new ones:
+/// four seconds at 1 kHz, far beyond any delay line or stall that leaves
+/// the loop alive.
+const QUEUE: usize = 4096;
+
 /// A subscriber whose callback stamps each frame and queues it.
 fn subscribe(
     ctx: &Ctx,
     topic: &str,
+    overflowed: Arc<AtomicU64>,
 ) -> Result<(zenoh::pubsub::Subscriber<()>, mpsc::Receiver<Arrival>), String> {
     let key = keys::topic(&ctx.spec.run, topic);
-    let (tx, rx) = mpsc::channel::<Arrival>();
+    let (tx, rx) = mpsc::sync_channel::<Arrival>(QUEUE);
+    let full = overflowed.clone();
     let subscriber = ctx
         .session
         .declare_subscriber(key.clone())
         .callback(move |sample| {
-            let _ = tx.send((monotonic_ns(), sample.payload().to_bytes().into_owned()));
+            let arrival = (monotonic_ns(), sample.payload().to_bytes().into_owned());
+            if let Err(mpsc::TrySendError::Full(_)) = tx.try_send(arrival) {
+                full.fetch_add(1, Ordering::Relaxed);
+            }
         })
         .wait()
         .map_err(|e| format!("subscriber on {key}: {e}"))?;
     Ok((subscriber, rx))
 }
 
-/// Sleep until `release_ns` on the monotonic clock.
-fn sleep_until(release_ns: u64) {
-    let left = release_ns.saturating_sub(monotonic_ns());
-    if left > 0 {
-        std::thread::sleep(Duration::from_nanos(left));
+/// Sleep until `release_ns` on the monotonic clock, or until the bridge
+/// stops.
+fn sleep_until(ctx: &Ctx, release_ns: u64) {
+    loop {
+        let left = release_ns.saturating_sub(monotonic_ns());
+        if left == 0 || stopped(ctx) {
+            return;
+        }
+        std::thread::sleep(Duration::from_nanos(left).min(STOP_CHECK));
     }
 }
 
@@ -430,7 +486,7 @@ fn inbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pump
         let outlet =
             ipc::Outlet::<T>::open(&node, &ctx.spec.prefix, T::TOPIC, delivery_of::<T>(ctx))
                 .map_err(|e| e.to_string())?;
-        let (sub, rx) = subscribe(ctx, T::TOPIC)?;
+        let (sub, rx) = subscribe(ctx, T::TOPIC, counters.overflowed.clone())?;
         Ok::<_, String>((node, outlet, sub, rx))
     })();
     let (_node, outlet, _sub, rx) = match opened {
@@ -481,7 +537,7 @@ fn inbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pump
         }
         if let Some(l) = line.as_mut() {
             match l.admit(arrival) {
-                Some(release) => sleep_until(release),
+                Some(release) => sleep_until(ctx, release),
                 None => {
                     Counters::add(&counters.dropped_by_emulation, 1);
                     continue;
@@ -565,14 +621,14 @@ fn control_out(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
     while !stopped(ctx) {
         let mut ids = [0usize; 8];
         let mut n = 0;
-        let waited = ipc::wait_events(&listener, STOP_CHECK, |e| {
+        let waited = wait_listener(&listener, STOP_CHECK, |id| {
             if n < ids.len() {
-                ids[n] = e.id.as_value();
+                ids[n] = id;
                 n += 1;
             }
         });
         if let Err(e) = waited {
-            end.error = Some(e.to_string());
+            end.error = Some(e);
             return end;
         }
         for id in &ids[..n] {
@@ -598,7 +654,7 @@ fn control_in(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
             .notifier_builder()
             .create()
             .map_err(|e| format!("{name}: create notifier: {e:?}"))?;
-        let (sub, rx) = subscribe(ctx, topic::CONTROL)?;
+        let (sub, rx) = subscribe(ctx, topic::CONTROL, counters.overflowed.clone())?;
         Ok::<_, String>((node, service, notifier, sub, rx))
     })();
     let (_node, _service, notifier, _sub, rx) = match opened {

@@ -41,7 +41,10 @@ impl DelayLine {
         } else {
             0
         };
-        let release = (arrival_ns + self.delay_ns + jitter).max(self.last_release_ns);
+        let release = arrival_ns
+            .saturating_add(self.delay_ns)
+            .saturating_add(jitter)
+            .max(self.last_release_ns);
         self.last_release_ns = release;
         Some(release)
     }

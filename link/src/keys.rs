@@ -27,8 +27,11 @@ pub fn topic(run: &str, topic: &str) -> String {
 
 /// A run's name is part of key expressions: only characters Zenoh keeps
 /// literal.
+/// It also names the rig's run directory, so it starts with a letter or a
+/// digit (no `.` or `..`) and is at most 200 characters.
 pub fn valid_run_name(run: &str) -> bool {
-    !run.is_empty()
+    run.len() <= 200
+        && run.starts_with(|c: char| c.is_ascii_alphanumeric())
         && run
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
@@ -41,7 +44,9 @@ mod tests {
     #[test]
     fn run_names_with_key_expression_syntax_are_refused() {
         assert!(valid_run_name("nbeam-7.2-20261221T1200-ab12"));
-        for bad in ["", "a/b", "a*", "$x", "a b", "a?b", "a#b"] {
+        for bad in [
+            "", ".", "..", ".hidden", "a/b", "a*", "$x", "a b", "a?b", "a#b",
+        ] {
             assert!(!valid_run_name(bad), "{bad}");
         }
     }

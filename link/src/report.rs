@@ -13,6 +13,8 @@ pub struct Counters {
     pub dropped_by_emulation: AtomicU64,
     pub longest_gap_periods: AtomicU64,
     pub longest_silence_ns: AtomicU64,
+    /// Frames that found the inbound queue full (set from Zenoh's callback).
+    pub overflowed: std::sync::Arc<AtomicU64>,
 }
 
 impl Counters {
@@ -30,6 +32,7 @@ impl Counters {
             dropped_by_emulation: get(&self.dropped_by_emulation),
             longest_gap_periods: get(&self.longest_gap_periods),
             longest_silence_ms: get(&self.longest_silence_ns) as f64 / 1e6,
+            overflowed: get(&self.overflowed),
         }
     }
 }

@@ -22,6 +22,10 @@ use crate::samples::Described;
 /// "NBL1" read as a little-endian u32 by a host of the same order.
 pub const MAGIC: u32 = u32::from_le_bytes(*b"NBL1");
 
+/// How many periods a frame may skip ahead of the one expected: more than
+/// a day at 1 kHz.
+pub const MAX_AHEAD: u64 = 1 << 27;
+
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 4 + 4 + 8 + 4 + 8;
 
@@ -48,6 +52,12 @@ pub enum Rejection {
     },
     #[error("{sample} {seq}: a value is not finite")]
     NonFinite { sample: &'static str, seq: u64 },
+    #[error("{sample} {seq}: further ahead than any sender gets (expected {expected})")]
+    Ahead {
+        sample: &'static str,
+        seq: u64,
+        expected: u64,
+    },
     #[error("{sample} {seq}: period already passed (expected {expected} or later)")]
     Stale {
         sample: &'static str,
@@ -140,6 +150,7 @@ pub struct Rejected {
     pub malformed: u64,
     pub foreign: u64,
     pub non_finite: u64,
+    /// Of a period already passed, or further ahead than any sender gets.
     pub stale: u64,
 }
 
@@ -156,7 +167,7 @@ impl Rejected {
             }
             Rejection::ForeignType { .. } => self.foreign += 1,
             Rejection::NonFinite { .. } => self.non_finite += 1,
-            Rejection::Stale { .. } => self.stale += 1,
+            Rejection::Stale { .. } | Rejection::Ahead { .. } => self.stale += 1,
         }
     }
 }
@@ -208,7 +219,20 @@ impl Inlet {
                 seq: s.seq(),
             });
         }
-        self.expected_seq = s.seq() + 1;
+        // A period this far ahead is no sender's: one such frame would
+        // make every later one stale.
+        let Some(next) = s
+            .seq()
+            .checked_add(1)
+            .filter(|_| s.seq() - self.expected_seq <= MAX_AHEAD)
+        else {
+            return Err(Rejection::Ahead {
+                sample,
+                seq: s.seq(),
+                expected: self.expected_seq,
+            });
+        };
+        self.expected_seq = next;
         Ok(s)
     }
 
@@ -343,6 +367,20 @@ mod tests {
         assert_eq!(inlet.rejected().stale, 2);
     }
 
+    #[test]
+    fn a_period_from_far_ahead_is_refused_and_does_not_lock_the_inlet() {
+        let mut inlet = Inlet::new();
+        for seq in [u64::MAX, MAX_AHEAD + 1] {
+            let r = inlet.accept::<Command>(&frame(&command(seq, 1.0)));
+            assert!(matches!(r, Err(Rejection::Ahead { .. })), "{seq}: {r:?}");
+        }
+        assert!(inlet.accept::<Command>(&frame(&command(0, 1.0))).is_ok());
+        assert!(inlet
+            .accept::<Command>(&frame(&command(MAX_AHEAD + 1, 1.0)))
+            .is_ok());
+        assert_eq!(inlet.rejected().stale, 2);
+    }
+
     proptest! {
         /// Whatever bytes arrive, the inlet answers without panicking, and
         /// it accepts only what is a well-formed frame of a finite command.
@@ -359,9 +397,10 @@ mod tests {
             }
         }
 
-        /// A finite command crosses bit for bit.
+        /// A finite command of any period a fresh inlet takes crosses bit
+        /// for bit, its dwell too.
         #[test]
-        fn a_finite_sample_crosses_bit_for_bit(seq in 0u64..u64::MAX, u in -1e6f64..1e6, d in -1e3f64..1e3, dwell in any::<u64>()) {
+        fn a_finite_sample_crosses_bit_for_bit(seq in 0u64..=MAX_AHEAD, u in -1e6f64..1e6, d in -1e3f64..1e3, dwell in any::<u64>()) {
             let c = Command { d_hat: d, ..command(seq, u) };
             let mut buf = Vec::new();
             encode(&c, dwell, &mut buf);

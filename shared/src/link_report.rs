@@ -25,6 +25,10 @@ pub struct TopicCounts {
     /// delivers every frame late.
     #[serde(default)]
     pub longest_silence_ms: f64,
+    /// Frames dropped because this side's inbound queue was full (they
+    /// also show as lost).
+    #[serde(default)]
+    pub overflowed: u64,
 }
 
 /// Percentiles in µs.
@@ -137,6 +141,7 @@ mod tests {
             dropped_by_emulation: dropped,
             longest_gap_periods: 0,
             longest_silence_ms: 0.0,
+            overflowed: 0,
         };
         let s = LinkSummary::of(vec![
             side(

@@ -244,7 +244,14 @@ fn assert_clean(out: &Output, ticks: u64) -> Value {
         rig["round_trip_us"]["count"].as_u64() > Some(ticks / 2),
         "{rig:#}"
     );
-    assert!(rig["link_us"]["p50"].as_f64() < rig["round_trip_us"]["p50"].as_f64());
+    let link = rig["link_us"]["p50"].as_f64().expect("the link's share");
+    let round_trip = rig["round_trip_us"]["p50"]
+        .as_f64()
+        .expect("the round trip");
+    assert!(
+        link > 0.0 && link < round_trip,
+        "link {link} µs, round trip {round_trip} µs"
+    );
     let dir = run_dir(&s);
     assert!(
         dir.join("rig/plant.log").exists(),

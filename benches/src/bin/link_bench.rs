@@ -52,6 +52,11 @@ struct Args {
     /// Draw the delay study's figure here (PNG).
     #[arg(long)]
     figure: Option<PathBuf>,
+    /// iceoryx2's Zenoh tunnel (`iox2-link-tunnel-zenoh`, from the crate
+    /// `iceoryx2-integrations-zenoh-link-tunnel-cli` 0.10.0): also time an
+    /// iceoryx2 ping-pong through one tunnel on each side of the same link.
+    #[arg(long, value_name = "PATH")]
+    tunnel: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -72,10 +77,18 @@ enum Part {
     Pong { listen: String },
     #[command(hide = true)]
     Ping { connect: String, count: u64 },
+    #[command(hide = true)]
+    IoxPong,
+    #[command(hide = true)]
+    IoxPing { count: u64 },
 }
 
 const RIG_ENDPOINT: &str = "tcp/10.77.0.1:7447";
 const PONG_ENDPOINT: &str = "tcp/10.77.0.1:7448";
+const TUNNEL_ENDPOINT: &str = "tcp/10.77.0.1:7449";
+/// The tunnel's options: as measured best on loopback (`--reactive` alone
+/// never discovers; the default 100 ms poll loses most pings).
+const TUNNEL_OPTIONS: &str = "--reactive --poll 1 --allow 'nbeam-bench/*'";
 
 fn lead(scenario: &Path, duration: f64, out: &Path) -> anyhow::Result<()> {
     let s = nbeam_shared::Scenario::load(scenario)?;
@@ -214,10 +227,96 @@ impl Bench {
         serde_json::from_slice(&out.stdout).map_err(|e| anyhow!("the ping printed no result ({e})"))
     }
 
-    /// Take everything down and check nothing is left.
-    fn down(self) -> anyhow::Result<Value> {
+    /// An iceoryx2 ping-pong through one tunnel on each side. Each side's
+    /// tunnel and its end of the ping-pong share one shell, so one
+    /// `/dev/shm`.
+    fn tunnel_ping(&self, tunnel: &Path, count: u64) -> anyhow::Result<Value> {
+        let conf = |side: &str, endpoints: &str| -> anyhow::Result<PathBuf> {
+            let path = self.dir.join(format!("tunnel-{side}.json5"));
+            std::fs::write(
+                &path,
+                format!("{{ mode: \"peer\", {endpoints}, scouting: {{ multicast: {{ enabled: false }} }} }}"),
+            )?;
+            Ok(path)
+        };
+        let rig = conf(
+            "rig",
+            &format!("listen: {{ endpoints: [\"{TUNNEL_ENDPOINT}\"] }}"),
+        )?;
+        let op = conf(
+            "op",
+            &format!("connect: {{ endpoints: [\"{TUNNEL_ENDPOINT}\"] }}"),
+        )?;
+        let t = tunnel.display();
+        let me = exe()?;
+        let mut pong = self
+            .hosts
+            .command(
+                Side::Rig,
+                "sh",
+                &[
+                    "-c",
+                    &format!(
+                        "{t} -z {} {TUNNEL_OPTIONS} & tunnel=$!; {me} iox-pong & pong=$!; \
+                         trap 'kill $tunnel $pong; exit 0' TERM; wait $pong",
+                        rig.display()
+                    ),
+                ],
+            )
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .context("starting the rig's tunnel")?;
+        let out = self
+            .hosts
+            .command(
+                Side::Op,
+                "sh",
+                &["-c", &format!("{t} -z {} {TUNNEL_OPTIONS} >/dev/null 2>&1 & tunnel=$!; {me} iox-ping {count}; rc=$?; kill $tunnel; exit $rc", op.display())],
+            )
+            .stderr(Stdio::inherit())
+            .output()
+            .context("running the ping through the tunnel")?;
+        // The rig's shell stops its tunnel and its pong on SIGTERM.
+        // SAFETY: kill(2) of a child this process started.
+        unsafe {
+            libc::kill(pong.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let _ = pong.wait();
+        serde_json::from_slice(&out.stdout).map_err(|e| {
+            anyhow!(
+                "the tunnel's ping printed no result ({e}); status {}",
+                out.status
+            )
+        })
+    }
+
+    /// Take everything down and check nothing is left: namespaces, the
+    /// veth pair, the processes this bench started, and shared memory on
+    /// the machine (each side's was a tmpfs that goes with its namespace).
+    fn down(self, shm_before: &std::collections::BTreeSet<String>) -> anyhow::Result<Value> {
         let name = self.name.clone();
+        let dir = self.dir.display().to_string();
         drop(self);
+        let me = exe()?;
+        let processes: Vec<String> = std::fs::read_dir("/proc")?
+            .flatten()
+            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+            .map(|b| String::from_utf8_lossy(&b).replace('\0', " "))
+            .filter(|c| {
+                c.contains(&dir)
+                    || (c.starts_with(&me)
+                        && (c.contains(" agent ")
+                            || c.contains(" pong ")
+                            || c.contains("iox-pong")))
+            })
+            .collect();
+        let shm_left: Vec<String> = shm_files().difference(shm_before).cloned().collect();
+        ensure!(processes.is_empty(), "processes left behind: {processes:?}");
+        ensure!(
+            shm_left.is_empty(),
+            "shared memory left in /dev/shm: {shm_left:?}"
+        );
         let netns = Command::new("ip").args(["netns", "list"]).output()?;
         let left_ns = String::from_utf8_lossy(&netns.stdout).contains(&name);
         let link = Command::new("ip")
@@ -228,8 +327,20 @@ impl Bench {
             !left_ns && !left_link,
             "left behind: namespaces {left_ns}, veth {left_link}"
         );
-        Ok(json!({"namespaces_left": false, "veth_left": false}))
+        Ok(
+            json!({"namespaces_left": false, "veth_left": false, "processes_left": 0, "shared_memory_left": 0}),
+        )
     }
+}
+
+fn shm_files() -> std::collections::BTreeSet<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 fn configs(args: &Args) -> anyhow::Result<Vec<LinkConfig>> {
@@ -274,7 +385,12 @@ fn print_row(r: &Value) {
 fn median(mut v: Vec<f64>) -> Option<f64> {
     v.retain(|x| x.is_finite());
     v.sort_by(f64::total_cmp);
-    (!v.is_empty()).then(|| v[v.len() / 2])
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
 }
 
 /// Two hosts without delay over one host, per percentile, median over rounds.
@@ -301,6 +417,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     let base = std::fs::read_to_string(&base_path)
         .with_context(|| format!("reading {}", base_path.display()))?;
     let configs = configs(args)?;
+    let shm_before = shm_files();
     let bench = Bench::up()?;
     println!(
         "{:<44} {:>8} {:>8} {:>8} {:>9}   loop latency µs p50 / p99 / p99.9 / max",
@@ -350,6 +467,30 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 eprintln!("link_bench: zenoh ping-pong: {e:#}");
             }
         }
+        if let Some(tunnel) = &args.tunnel {
+            match bench.tunnel_ping(tunnel, args.pings) {
+                Ok(p) => {
+                    let rt = &p["round_trip_us"];
+                    println!(
+                        "{:<44} {:>8} {:>8} {:>8} {:>9}   ({} of {} back; iceoryx2 through a tunnel each side)",
+                        "iceoryx2 tunnel ping-pong, same link",
+                        cell(&rt["p50"], 1),
+                        cell(&rt["p99"], 1),
+                        cell(&rt["p999"], 1),
+                        cell(&rt["max"], 1),
+                        p["back"],
+                        p["sent"]
+                    );
+                    rows.push(
+                        json!({"config": "iceoryx2 tunnel ping-pong", "round": round, "tunnel": p}),
+                    );
+                }
+                Err(e) => {
+                    failed += 1;
+                    eprintln!("link_bench: iceoryx2 tunnel ping-pong: {e:#}");
+                }
+            }
+        }
     }
     if let Some(path) = &args.figure {
         let traces: Vec<figure::Trace> = rows
@@ -365,7 +506,7 @@ fn run(args: &Args) -> anyhow::Result<()> {
     }
     let ratio = ratios(&rows, args.rounds);
     println!("two hosts (no added delay) / one host, loop latency: {ratio}");
-    let teardown = bench.down()?;
+    let teardown = bench.down(&shm_before)?;
     let result = json!({"bench": "link", "machine": machine(), "rows": rows, "ratio_two_hosts_over_one": ratio, "teardown": teardown});
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&result)?)
@@ -395,6 +536,10 @@ fn main() -> ExitCode {
             out,
         }) => lead(scenario, *duration, out),
         Some(Part::Pong { listen }) => nbeam_benches::link::ping::pong(listen),
+        Some(Part::IoxPong) => nbeam_benches::link::ping::iox_pong(),
+        Some(Part::IoxPing { count }) => {
+            nbeam_benches::link::ping::iox_ping(*count).map(|v| println!("{v}"))
+        }
         Some(Part::Ping { connect, count }) => {
             nbeam_benches::link::ping::ping(connect, *count, Duration::from_millis(1))
                 .map(|v| println!("{v}"))

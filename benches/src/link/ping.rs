@@ -119,14 +119,13 @@ const IOX_PONG: &str = "nbeam-bench/pong";
 /// Between looks at a subscriber: the tunnel polls too.
 const IOX_POLL: Duration = Duration::from_micros(20);
 
-type IoxPort<T> = (
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<nbeam_shared::ipc::Ipc, T, ()>,
-);
+type IoxService<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<nbeam_shared::ipc::Ipc, T, ()>;
 
 fn iox_service(
     node: &iceoryx2::node::Node<nbeam_shared::ipc::Ipc>,
     name: &str,
-) -> anyhow::Result<IoxPort<nbeam_shared::samples::Command>> {
+) -> anyhow::Result<IoxService<nbeam_shared::samples::Command>> {
     use iceoryx2::prelude::*;
     let service_name = ServiceName::new(name).map_err(|e| anyhow!("{name}: {e:?}"))?;
     let service = node
@@ -134,14 +133,14 @@ fn iox_service(
         .publish_subscribe::<nbeam_shared::samples::Command>()
         .open_or_create()
         .map_err(|e| anyhow!("{name}: {e:?}"))?;
-    Ok((service,))
+    Ok(service)
 }
 
 /// Answer every iceoryx2 ping (a command sample) with the same sample.
 pub fn iox_pong() -> anyhow::Result<()> {
     let node = nbeam_shared::ipc::node("bench-pong")?;
-    let (ping,) = iox_service(&node, IOX_PING)?;
-    let (pong,) = iox_service(&node, IOX_PONG)?;
+    let ping = iox_service(&node, IOX_PING)?;
+    let pong = iox_service(&node, IOX_PONG)?;
     let sub = ping
         .subscriber_builder()
         .create()
@@ -161,8 +160,8 @@ pub fn iox_pong() -> anyhow::Result<()> {
 /// `count` iceoryx2 pings one a millisecond; their round trips as JSON.
 pub fn iox_ping(count: u64) -> anyhow::Result<Value> {
     let node = nbeam_shared::ipc::node("bench-ping")?;
-    let (ping,) = iox_service(&node, IOX_PING)?;
-    let (pong,) = iox_service(&node, IOX_PONG)?;
+    let ping = iox_service(&node, IOX_PING)?;
+    let pong = iox_service(&node, IOX_PONG)?;
     let publisher = ping
         .publisher_builder()
         .create()

@@ -52,6 +52,10 @@ pub struct Emulation {
     pub seed: u64,
 }
 
+/// The longest delay or jitter a delay line takes: a second, ten periods
+/// of the slowest loop worth running over a link.
+pub const MAX_EMULATED_MS: f64 = 1000.0;
+
 /// The transports this build's Zenoh carries.
 pub const ENDPOINT_PROTOCOLS: [&str; 1] = ["tcp"];
 
@@ -133,11 +137,13 @@ impl Scenario {
                  shown there); use \"realtime\"",
             );
         }
-        if let Some(p) = self.placement() {
-            let leader = &self.hosts[p.leader];
+        if let Some(leader) = self.placement().and_then(|p| self.hosts.get(p.leader)) {
             if leader.connect.is_empty() {
                 v.problem(
-                    &format!("hosts.{}.connect", p.leader),
+                    &format!(
+                        "hosts.{}.connect",
+                        self.pipeline.host.as_deref().unwrap_or("")
+                    ),
                     "must give the endpoint of the rig's agent (e.g. \"tcp/10.0.0.2:7447\")",
                 );
             }
@@ -171,8 +177,11 @@ fn validate_host(v: &mut Validator, name: &str, host: &HostConfig) {
     }
     if let Some(e) = &host.emulate {
         let key = |k: &str| format!("hosts.{name}.emulate.{k}");
-        v.non_negative(&key("delay_ms"), e.delay_ms);
-        v.non_negative(&key("jitter_ms"), e.jitter_ms);
+        for (k, x) in [("delay_ms", e.delay_ms), ("jitter_ms", e.jitter_ms)] {
+            if v.non_negative(&key(k), x) && x > MAX_EMULATED_MS {
+                v.problem(&key(k), &format!("at most {MAX_EMULATED_MS} ms"));
+            }
+        }
         if v.non_negative(&key("loss_pct"), e.loss_pct) && e.loss_pct > 100.0 {
             v.problem(&key("loss_pct"), "is a percentage, at most 100");
         }
@@ -272,6 +281,23 @@ mod tests {
             ..Default::default()
         });
         assert_eq!(keys(&s), vec!["processes.controller.host"]);
+
+        let mut s = two_hosts();
+        s.pipeline.host = Some("lab".into());
+        assert_eq!(
+            keys(&s),
+            vec!["pipeline.host"],
+            "a leader with no section is named, not a panic"
+        );
+
+        let mut s = two_hosts();
+        if let Some(h) = s.hosts.get_mut("rig") {
+            h.emulate = Some(Emulation {
+                delay_ms: 1e9,
+                ..Default::default()
+            });
+        }
+        assert_eq!(keys(&s), vec!["hosts.rig.emulate.delay_ms"]);
 
         let mut s = two_hosts();
         s.pipeline.mode = ClockMode::Lockstep;

@@ -114,11 +114,17 @@ pub fn spawn_argv(
         .stderr(err)
         .process_group(0);
     if tied_to_parent {
-        // SAFETY: prctl(PR_SET_PDEATHSIG) is async-signal-safe and touches
+        // SAFETY: getpid has no preconditions.
+        let parent = unsafe { libc::getpid() };
+        // SAFETY: prctl, getppid and _exit are async-signal-safe and touch
         // only the child being set up.
         unsafe {
-            cmd.pre_exec(|| {
+            cmd.pre_exec(move || {
                 libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                // The parent died before the request: nobody answers for us.
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
                 Ok(())
             });
         }

@@ -29,6 +29,9 @@ use crate::pipeline::{self, handshake, launch, run_dir};
 /// it gets SIGTERM after this, and SIGKILL after as long again.
 pub const STOP_GRACE: Duration = Duration::from_secs(1);
 
+/// The longest start-up the agent waits for, whatever a scenario asks.
+const MAX_STARTUP: Duration = Duration::from_secs(600);
+
 /// The largest file brought back to the leader.
 const MAX_FILE: usize = 4 << 20;
 
@@ -164,12 +167,23 @@ fn answer(
     std::thread::Builder::new()
         .name("agent-run".into())
         .spawn(move || {
+            // Free the agent for the next run however this one ends, a
+            // panic included.
+            let _free = Free(busy);
             let event = job.run();
             job.publish(&event);
-            *busy.lock().unwrap_or_else(|p| p.into_inner()) = None;
             pipeline::clean_dead_nodes();
         })
         .ok()
+}
+
+/// Clears the agent's busy slot when dropped.
+struct Free(Arc<Mutex<Option<String>>>);
+
+impl Drop for Free {
+    fn drop(&mut self) {
+        *self.0.lock().unwrap_or_else(|p| p.into_inner()) = None;
+    }
 }
 
 /// One accepted run.
@@ -211,7 +225,12 @@ impl Job {
 
     fn run_in(&self, dir: &Path) -> anyhow::Result<AgentEvent> {
         let host = &self.config.host;
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(&self.config.runs)
+            .with_context(|| format!("creating {} (runs)", self.config.runs.display()))?;
+        // A run's directory is new: a name already used is refused.
+        std::fs::create_dir(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let leader = self.leader_watch()?;
+        let node = ipc::node(format!("agent-run-{host}"))?;
         let mut scenario = self.scenario.clone();
         let own = self.config.role(Role::Plant).cloned().unwrap_or_default();
         let plant = scenario
@@ -224,7 +243,9 @@ impl Job {
             .with_context(|| format!("writing {}", scenario_path.display()))?;
         let prefix = run_dir::unique_prefix(&scenario.name);
         let argv = launch::command_line(&rig_view(&scenario), Role::Plant)?;
-        let startup = Duration::from_secs_f64(scenario.pipeline.startup_timeout);
+        let startup = Duration::try_from_secs_f64(scenario.pipeline.startup_timeout)
+            .unwrap_or(super::ANSWER_TIMEOUT)
+            .min(MAX_STARTUP);
         let mut processes = vec![launch::spawn_argv(
             argv,
             &scenario,
@@ -254,8 +275,6 @@ impl Job {
                 return Err(e.into());
             }
         };
-        let leader = self.leader_watch()?;
-        let node = ipc::node(format!("agent-run-{host}"))?;
         let ports = handshake::Ports {
             prefix: &prefix,
             delivery: ipc::Delivery::for_mode(ClockMode::Realtime),

@@ -41,6 +41,9 @@ struct Link {
     events: Subscriber<FifoChannelHandler<Sample>>,
     agent: Subscriber<FifoChannelHandler<Sample>>,
     agent_seen: bool,
+    opened: Instant,
+    /// SIGTERM or SIGINT reached this process (the node reports it once).
+    terminated: bool,
 }
 
 impl Link {
@@ -54,6 +57,9 @@ impl Link {
                     SampleKind::Delete => return Heard::AgentLost,
                 }
             }
+            if !self.agent_seen && self.opened.elapsed() > super::ANSWER_TIMEOUT {
+                return Heard::AgentLost;
+            }
             if let Ok(Some(s)) = self.events.try_recv() {
                 match proto::parse::<AgentEvent>(&s.payload().to_bytes()) {
                     Ok(e) => return Heard::Event(e),
@@ -63,7 +69,10 @@ impl Link {
             if Instant::now() >= deadline {
                 return Heard::TimedOut;
             }
-            if node.wait(Duration::from_millis(2)).is_err() {
+            if self.terminated {
+                std::thread::sleep(Duration::from_millis(2));
+            } else if node.wait(Duration::from_millis(2)).is_err() {
+                self.terminated = true;
                 return Heard::Terminated;
             }
         }
@@ -122,6 +131,8 @@ fn open(scenario: &Scenario, args: &NodeArgs) -> anyhow::Result<(Link, HostConfi
         events,
         agent,
         agent_seen: false,
+        opened: Instant::now(),
+        terminated: false,
     };
     Ok((link, host))
 }
