@@ -76,7 +76,7 @@ fn link_bench_measures_every_configuration_and_leaves_nothing() {
     // in the link's share than with none.
     let link = |c: &str| by(c)["link_us"]["p50"].as_f64().expect("link p50");
     assert!(link("two hosts, delay 0.5 ms") >= link("two hosts, delay 0 ms") + 1000.0);
-    let zenoh = &by("zenoh ping-pong")["zenoh"];
+    let zenoh = &by("zenoh ping-pong")["ping"];
     assert_eq!(zenoh["back"], 200, "{zenoh:#}");
     assert_eq!(v["teardown"]["namespaces_left"], false);
     let _ = std::fs::remove_file(&json);

@@ -25,8 +25,9 @@ use nbeam_shared::samples::{Command, Described, Measurement, PlantStatus, PlantT
 
 use crate::delay::DelayLine;
 use crate::keys;
-use crate::report::{Counters, LinkReport, Spread};
+use crate::report::{Counters, LinkReport};
 use crate::session::LinkError;
+use nbeam_shared::node::{ns_histogram, Percentiles};
 
 /// Which side of the link a bridge serves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,11 +97,6 @@ impl Book {
         let i = (seq as usize) % BOOK;
         (self.seq[i].load(Ordering::Acquire) == seq).then(|| self.at_ns[i].load(Ordering::Relaxed))
     }
-}
-
-fn histogram() -> Histogram<u64> {
-    // 1 ns .. 100 s at three significant digits: cannot fail.
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
 }
 
 /// A sample type that crosses the link: how it is judged on arrival.
@@ -311,9 +307,9 @@ impl Bridge {
             report.topics.push(p.counters.counts(p.topic, end.rejected));
             report.round_trip_us = report
                 .round_trip_us
-                .or(end.round_trip.as_ref().map(Spread::of));
-            report.link_us = report.link_us.or(end.link.as_ref().map(Spread::of));
-            report.dwell_us = report.dwell_us.or(end.dwell.as_ref().map(Spread::of));
+                .or(end.round_trip.as_ref().map(Percentiles::of));
+            report.link_us = report.link_us.or(end.link.as_ref().map(Percentiles::of));
+            report.dwell_us = report.dwell_us.or(end.dwell.as_ref().map(Percentiles::of));
             if let Some(e) = end.error {
                 report.failure.get_or_insert(format!("{}: {e}", p.topic));
             }
@@ -327,6 +323,21 @@ impl Drop for Bridge {
     /// pumps; they notice within `STOP_CHECK`.
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Say whether a pump's ports opened; on failure its end carries why.
+fn announce<V>(opened: Result<V, String>, ready: &ReadyFn, end: &mut PumpEnd) -> Option<V> {
+    match opened {
+        Ok(v) => {
+            ready(Ok(()));
+            Some(v)
+        }
+        Err(e) => {
+            ready(Err(e.clone()));
+            end.error = Some(e);
+            None
+        }
     }
 }
 
@@ -351,21 +362,13 @@ fn outbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pum
             .map_err(|e| format!("publisher on {key}: {e}"))?;
         Ok::<_, String>((node, inlet, publisher))
     })();
-    let (_node, inlet, publisher) = match opened {
-        Ok(v) => {
-            ready(Ok(()));
-            v
-        }
-        Err(e) => {
-            ready(Err(e.clone()));
-            end.error = Some(e);
-            return end;
-        }
+    let Some((_node, inlet, publisher)) = announce(opened, ready, &mut end) else {
+        return end;
     };
     let is_command = T::TOPIC == topic::COMMAND;
     let is_measurement = T::TOPIC == topic::MEASUREMENT;
     if is_command {
-        end.dwell = Some(histogram());
+        end.dwell = Some(ns_histogram());
     }
     let mut buf = Vec::with_capacity(64 + T::DESC.size);
     loop {
@@ -489,23 +492,15 @@ fn inbound<T: Crossing>(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> Pump
         let (sub, rx) = subscribe(ctx, T::TOPIC, counters.overflowed.clone())?;
         Ok::<_, String>((node, outlet, sub, rx))
     })();
-    let (_node, outlet, _sub, rx) = match opened {
-        Ok(v) => {
-            ready(Ok(()));
-            v
-        }
-        Err(e) => {
-            ready(Err(e.clone()));
-            end.error = Some(e);
-            return end;
-        }
+    let Some((_node, outlet, _sub, rx)) = announce(opened, ready, &mut end) else {
+        return end;
     };
     let is_command = T::TOPIC == topic::COMMAND;
     let is_measurement = T::TOPIC == topic::MEASUREMENT;
     let gapped = T::TOPIC != topic::STATUS;
     if is_command {
-        end.round_trip = Some(histogram());
-        end.link = Some(histogram());
+        end.round_trip = Some(ns_histogram());
+        end.link = Some(ns_histogram());
     }
     let mut line = ctx.spec.emulation.as_ref().map(DelayLine::new);
     let mut inlet = Inlet::new();
@@ -607,16 +602,8 @@ fn control_out(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
             .map_err(|e| format!("publisher on {key}: {e}"))?;
         Ok::<_, String>((node, listener, publisher))
     })();
-    let (_node, listener, publisher) = match opened {
-        Ok(v) => {
-            ready(Ok(()));
-            v
-        }
-        Err(e) => {
-            ready(Err(e.clone()));
-            end.error = Some(e);
-            return end;
-        }
+    let Some((_node, listener, publisher)) = announce(opened, ready, &mut end) else {
+        return end;
     };
     while !stopped(ctx) {
         let mut ids = [0usize; 8];
@@ -657,16 +644,8 @@ fn control_in(ctx: &Ctx, counters: &Counters, ready: &ReadyFn) -> PumpEnd {
         let (sub, rx) = subscribe(ctx, topic::CONTROL, counters.overflowed.clone())?;
         Ok::<_, String>((node, service, notifier, sub, rx))
     })();
-    let (_node, _service, notifier, _sub, rx) = match opened {
-        Ok(v) => {
-            ready(Ok(()));
-            v
-        }
-        Err(e) => {
-            ready(Err(e.clone()));
-            end.error = Some(e);
-            return end;
-        }
+    let Some((_node, _service, notifier, _sub, rx)) = announce(opened, ready, &mut end) else {
+        return end;
     };
     while !stopped(ctx) {
         let bytes = match rx.recv_timeout(STOP_CHECK) {

@@ -3,7 +3,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use nbeam_shared::link::Rejected;
-pub use nbeam_shared::link_report::{LinkReport, Spread, TopicCounts};
+pub use nbeam_shared::link_report::{LinkReport, TopicCounts};
 
 /// Counters a pump thread updates and the side reads at the end.
 #[derive(Debug, Default)]

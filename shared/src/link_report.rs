@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::link::Rejected;
+use crate::node::Percentiles;
 
 /// One topic's counts on one side.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -31,29 +32,6 @@ pub struct TopicCounts {
     pub overflowed: u64,
 }
 
-/// Percentiles in µs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Spread {
-    pub count: u64,
-    pub p50: f64,
-    pub p99: f64,
-    pub p999: f64,
-    pub max: f64,
-}
-
-impl Spread {
-    pub fn of(h: &hdrhistogram::Histogram<u64>) -> Spread {
-        let us = |ns: u64| ns as f64 / 1000.0;
-        Spread {
-            count: h.len(),
-            p50: us(h.value_at_quantile(0.5)),
-            p99: us(h.value_at_quantile(0.99)),
-            p999: us(h.value_at_quantile(0.999)),
-            max: us(h.max()),
-        }
-    }
-}
-
 /// One side's report.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LinkReport {
@@ -63,14 +41,14 @@ pub struct LinkReport {
     pub topics: Vec<TopicCounts>,
     /// Rig: measurement k leaving this bridge to command k arriving at it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub round_trip_us: Option<Spread>,
+    pub round_trip_us: Option<Percentiles>,
     /// Rig: the round trip less the leader's dwell (measurement k arriving
     /// there to command k leaving), i.e. the link's share, both ways.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub link_us: Option<Spread>,
+    pub link_us: Option<Percentiles>,
     /// Leader: measurement k arriving to command k leaving.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dwell_us: Option<Spread>,
+    pub dwell_us: Option<Percentiles>,
     /// Why the side ended, if not by the run's end.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub failure: Option<String>,

@@ -382,6 +382,19 @@ fn print_row(r: &Value) {
     );
 }
 
+fn print_ping(label: &str, what: &str, p: &Value) {
+    let rt = &p["round_trip_us"];
+    println!(
+        "{label:<44} {:>8} {:>8} {:>8} {:>9}   ({} of {} back; round trip, {what})",
+        cell(&rt["p50"], 1),
+        cell(&rt["p99"], 1),
+        cell(&rt["p999"], 1),
+        cell(&rt["max"], 1),
+        p["back"],
+        p["sent"]
+    );
+}
+
 fn median(mut v: Vec<f64>) -> Option<f64> {
     v.retain(|x| x.is_finite());
     v.sort_by(f64::total_cmp);
@@ -447,49 +460,31 @@ fn run(args: &Args) -> anyhow::Result<()> {
                 }
             }
         }
-        match bench.ping(args.pings) {
-            Ok(p) => {
-                let rt = &p["round_trip_us"];
-                println!(
-                    "{:<44} {:>8} {:>8} {:>8} {:>9}   ({} of {} back; round trip of 8 bytes)",
-                    "plain Zenoh ping-pong, same link",
-                    cell(&rt["p50"], 1),
-                    cell(&rt["p99"], 1),
-                    cell(&rt["p999"], 1),
-                    cell(&rt["max"], 1),
-                    p["back"],
-                    p["sent"]
-                );
-                rows.push(json!({"config": "zenoh ping-pong", "round": round, "zenoh": p}));
-            }
-            Err(e) => {
-                failed += 1;
-                eprintln!("link_bench: zenoh ping-pong: {e:#}");
-            }
-        }
-        if let Some(tunnel) = &args.tunnel {
-            match bench.tunnel_ping(tunnel, args.pings) {
+        let mut record =
+            |config: &str, label: &str, what: &str, measured: anyhow::Result<Value>| match measured
+            {
                 Ok(p) => {
-                    let rt = &p["round_trip_us"];
-                    println!(
-                        "{:<44} {:>8} {:>8} {:>8} {:>9}   ({} of {} back; iceoryx2 through a tunnel each side)",
-                        "iceoryx2 tunnel ping-pong, same link",
-                        cell(&rt["p50"], 1),
-                        cell(&rt["p99"], 1),
-                        cell(&rt["p999"], 1),
-                        cell(&rt["max"], 1),
-                        p["back"],
-                        p["sent"]
-                    );
-                    rows.push(
-                        json!({"config": "iceoryx2 tunnel ping-pong", "round": round, "tunnel": p}),
-                    );
+                    print_ping(label, what, &p);
+                    rows.push(json!({"config": config, "round": round, "ping": p}));
                 }
                 Err(e) => {
                     failed += 1;
-                    eprintln!("link_bench: iceoryx2 tunnel ping-pong: {e:#}");
+                    eprintln!("link_bench: {config}: {e:#}");
                 }
-            }
+            };
+        record(
+            "zenoh ping-pong",
+            "plain Zenoh ping-pong, same link",
+            "8 bytes",
+            bench.ping(args.pings),
+        );
+        if let Some(t) = &args.tunnel {
+            record(
+                "iceoryx2 tunnel ping-pong",
+                "iceoryx2 tunnel ping-pong, same link",
+                "iceoryx2 through a tunnel each side",
+                bench.tunnel_ping(t, args.pings),
+            );
         }
     }
     if let Some(path) = &args.figure {

@@ -4,13 +4,19 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use serde_json::{json, Value};
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 use nbeam_link::session::{open, SessionSpec, DEFAULT_LEASE};
 use nbeam_shared::clock::monotonic_ns;
+use nbeam_shared::node::{ns_histogram, Percentiles};
+
+/// What a ping-pong reports: how many came back and their round trips.
+fn round_trips(sent: u64, back: u64, h: &hdrhistogram::Histogram<u64>) -> Value {
+    json!({"sent": sent, "back": back, "round_trip_us": Percentiles::of(h)})
+}
 
 const PING: &str = "nbeam/bench/ping";
 const PONG: &str = "nbeam/bench/pong";
@@ -79,8 +85,7 @@ pub fn ping(connect: &str, count: u64, period: Duration) -> anyhow::Result<Value
         );
     }
     while sub.try_recv().map_err(|e| anyhow!("{e}"))?.is_some() {}
-    let mut h = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
-        .context("histogram")?;
+    let mut h = ns_histogram();
     let mut back = 0u64;
     for i in 0..count {
         let sent = monotonic_ns();
@@ -105,12 +110,7 @@ pub fn ping(connect: &str, count: u64, period: Duration) -> anyhow::Result<Value
         let left = next.saturating_sub(monotonic_ns());
         std::thread::sleep(Duration::from_nanos(left));
     }
-    let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-    Ok(json!({
-        "sent": count,
-        "back": back,
-        "round_trip_us": {"p50": us(0.5), "p99": us(0.99), "p999": us(0.999), "max": h.max() as f64 / 1000.0},
-    }))
+    Ok(round_trips(count, back, &h))
 }
 
 /// The services of the iceoryx2 ping-pong the tunnel carries.
@@ -199,8 +199,7 @@ pub fn iox_ping(count: u64) -> anyhow::Result<Value> {
             "no iceoryx2 pong within 20 s"
         );
     }
-    let mut h = hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3)
-        .context("histogram")?;
+    let mut h = ns_histogram();
     let mut back = 0;
     for i in 0..count {
         let sent = monotonic_ns();
@@ -214,10 +213,5 @@ pub fn iox_ping(count: u64) -> anyhow::Result<Value> {
         let left = (sent + 1_000_000).saturating_sub(monotonic_ns());
         std::thread::sleep(Duration::from_nanos(left));
     }
-    let us = |q: f64| h.value_at_quantile(q) as f64 / 1000.0;
-    Ok(json!({
-        "sent": count,
-        "back": back,
-        "round_trip_us": {"p50": us(0.5), "p99": us(0.99), "p999": us(0.999), "max": h.max() as f64 / 1000.0},
-    }))
+    Ok(round_trips(count, back, &h))
 }

@@ -61,6 +61,7 @@ pub fn text(s: &RunSummary) -> String {
             )
         }));
     }
+    lines.extend(s.link.as_ref().map(link_line));
     lines.extend(process_lines(s));
     lines.push(cpu_line(s.cpu.as_ref()));
     lines.push(format!(
@@ -68,6 +69,25 @@ pub fn text(s: &RunSummary) -> String {
         s.trajectory_digest.as_deref().unwrap_or("–")
     ));
     lines.iter().map(|l| format!("{l}\n")).collect()
+}
+
+/// Across hosts: what the link lost, the rig's round trip and the link's
+/// share of it.
+fn link_line(l: &nbeam_shared::link_report::LinkSummary) -> String {
+    let rig = l.sides.iter().find(|s| s.side == "rig");
+    let p50 = |h: Option<&nbeam_shared::node::Percentiles>| fixed(h.map(|h| h.p50), 1);
+    let rejected: u64 = l
+        .sides
+        .iter()
+        .flat_map(|s| &s.topics)
+        .map(|t| t.rejected.total())
+        .sum();
+    format!(
+        "  link           lost {}, rejected {rejected}; round trip p50 {} µs, the link's share p50 {} µs",
+        l.total_lost(),
+        p50(rig.and_then(|r| r.round_trip_us.as_ref())),
+        p50(rig.and_then(|r| r.link_us.as_ref())),
+    )
 }
 
 fn ending_line(ending: Option<&EndingSummary>) -> Option<String> {
