@@ -36,3 +36,16 @@ impl Counters {
         }
     }
 }
+
+/// Write `report` into `dir` as `link.<host>.json`, where the run's summary
+/// reads it; a failure is said on stderr (the summary then has no link
+/// section for this side).
+pub fn write(dir: &std::path::Path, report: &LinkReport) {
+    let path = dir.join(LinkReport::file_name(&report.host));
+    let written = serde_json::to_string_pretty(report)
+        .map_err(|e| e.to_string())
+        .and_then(|text| std::fs::write(&path, text).map_err(|e| e.to_string()));
+    if let Err(e) = written {
+        eprintln!("writing {}: {e}", path.display());
+    }
+}

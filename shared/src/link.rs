@@ -236,6 +236,13 @@ impl Inlet {
         Ok(s)
     }
 
+    /// Count a rejection this inlet's caller made itself (a topic judged
+    /// by other rules than `accept`'s) and hand it back.
+    pub fn reject(&mut self, r: Rejection) -> Rejection {
+        self.rejected.count(&r);
+        r
+    }
+
     pub fn rejected(&self) -> Rejected {
         self.rejected
     }

@@ -24,29 +24,27 @@ pub struct Process {
 }
 
 /// The command line of a role: from `[processes.<role>]`, or this very
-/// executable's hidden `node <role>` subcommand.
+/// executable's hidden `node <role>` subcommand; a plant on a rig is
+/// replaced here by `remote plant`, the bridge that asks the rig's agent
+/// to run it.
 pub fn command_line(scenario: &Scenario, role: Role) -> anyhow::Result<Vec<String>> {
     if role == Role::Plant && scenario.spans_hosts() {
-        // The plant runs on the rig; here its place is taken by the bridge
-        // that asks the rig's agent to run it.
-        let exe = std::env::current_exe().context("locating the supervisor executable")?;
-        return Ok(vec![
-            exe.display().to_string(),
-            crate::remote::PROXY_SUBCOMMAND.to_string(),
-            role.as_str().to_string(),
-        ]);
+        return own_subcommand(crate::remote::PROXY_SUBCOMMAND, role);
     }
     match scenario.settings(role).command {
         Some(command) => Ok(command),
-        None => {
-            let exe = std::env::current_exe().context("locating the supervisor executable")?;
-            Ok(vec![
-                exe.display().to_string(),
-                "node".to_string(),
-                role.as_str().to_string(),
-            ])
-        }
+        None => own_subcommand("node", role),
     }
+}
+
+/// `<this executable> <subcommand> <role>`.
+fn own_subcommand(subcommand: &str, role: Role) -> anyhow::Result<Vec<String>> {
+    let exe = std::env::current_exe().context("locating the supervisor executable")?;
+    Ok(vec![
+        exe.display().to_string(),
+        subcommand.to_string(),
+        role.as_str().to_string(),
+    ])
 }
 
 /// Spawn one role with the node arguments appended (`restarts`: how many

@@ -299,7 +299,7 @@ impl Job {
             Some(Cut::AgentStopping) => Some("the agent was stopped".into()),
             None => report.failure,
         };
-        write_report(dir, &report);
+        nbeam_link::report::write(dir, &report);
         let how = status.map_or_else(|| "unknown".to_string(), |s| s.to_string());
         Ok(AgentEvent::Finished {
             code: status.and_then(|s| s.code()),
@@ -393,13 +393,6 @@ fn stop_plant(node: &iceoryx2::node::Node<ipc::Ipc>, prefix: &str) {
         if let Ok(n) = service.notifier_builder().create() {
             let _ = n.notify_with_custom_event_id(iceoryx2::prelude::EventId::new(control::STOP));
         }
-    }
-}
-
-fn write_report(dir: &Path, report: &LinkReport) {
-    let path = dir.join(LinkReport::file_name(&report.host));
-    if let Ok(text) = serde_json::to_string_pretty(report) {
-        let _ = std::fs::write(path, text);
     }
 }
 

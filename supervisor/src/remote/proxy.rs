@@ -197,13 +197,6 @@ fn bring_home(run_dir: &Path, rig: &str, files: &[RunFile]) {
     }
 }
 
-fn write_report(run_dir: &Path, report: &LinkReport) {
-    let path = run_dir.join(LinkReport::file_name(&report.host));
-    if let Ok(text) = serde_json::to_string_pretty(report) {
-        let _ = std::fs::write(path, text);
-    }
-}
-
 /// The exit status the rig's plant ended with.
 fn exit_code(code: Option<i32>) -> ExitCode {
     match code {
@@ -282,6 +275,6 @@ pub fn run(role: Role, args: &NodeArgs) -> anyhow::Result<ExitCode> {
     if let Err(e) = &outcome {
         report.failure = Some(e.to_string());
     }
-    write_report(&args.run_dir, &report);
+    nbeam_link::report::write(&args.run_dir, &report);
     outcome
 }
